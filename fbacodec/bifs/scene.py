@@ -1,0 +1,205 @@
+"""The scene model: plain objects for BIFS nodes, routes, commands and streams.
+
+This is the contract between the BIFS codec (``bifs.codec``), the text forms (scene JSON, BT) and
+the tools.  It knows nothing about bits.
+
+Field values keep their BIFS types, as plain Python values:
+
+=============  =====================================================================
+SFBool         bool
+SFInt32        int
+SFFloat        float (the codec rounds to float32)
+SFTime         float (float64)
+SFString       str
+SFVec2f        tuple of 2 floats;  SFVec3f / SFColor: 3 floats;  SFRotation: 4 (axis x y z, angle)
+SFImage        :class:`SFImage`
+SFURL          str, or :class:`ODUrl` for an object-descriptor reference
+SFNode         :class:`Node`, or None (NULL)
+MFxxx          list of the SF values above (MFNode: list of :class:`Node`)
+=============  =====================================================================
+
+A node that is DEF'd carries ``node_id`` (1-based, as in BT/GPAC) and optionally ``name``.  A USE
+is the *same* :class:`Node` object appearing again: the encoder writes USE for a node with an ID
+that it has already written since the last SceneReplace, and the decoder returns the DEF'd object.
+Only fields that are set explicitly are stored in ``Node.fields`` (by field name); a field not in
+the dict has its default value from the node tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Union
+
+
+@dataclass(eq=False)
+class Node:
+    type: str                                     # node type name, e.g. "IndexedFaceSet"
+    fields: dict[str, Any] = field(default_factory=dict)
+    node_id: int | None = None                    # DEF ID, 1-based
+    name: str | None = None                       # DEF name (BT DEF name; in the bitstream iff useNames)
+
+    def __repr__(self) -> str:
+        d = f" DEF {self.name or self.node_id}" if self.node_id is not None else ""
+        return f"<Node {self.type}{d} {sorted(self.fields)}>"
+
+
+@dataclass(frozen=True)
+class SFImage:
+    width: int
+    height: int
+    components: int          # 1..4
+    pixels: bytes            # width*height*components bytes
+
+
+@dataclass(frozen=True)
+class ODUrl:
+    od_id: int               # SFURL coded as an object-descriptor ID (isOD = 1)
+
+
+@dataclass(eq=False)
+class Route:
+    out_node: int            # node IDs (1-based)
+    out_field: str
+    in_node: int
+    in_field: str
+    route_id: int | None = None
+    name: str | None = None
+
+
+# --- commands (bifs.md §2) -------------------------------------------------------------------
+
+@dataclass(eq=False)
+class SceneReplace:
+    root: Node | None
+    routes: list[Route] = field(default_factory=list)
+    use_names: bool = False
+
+
+@dataclass(eq=False)
+class NodeInsert:
+    target: int              # node ID of a grouping node
+    node: Node
+    position: int = -1       # 0 = beginning (posType 2), -1 = end (posType 3), else explicit
+
+
+@dataclass(eq=False)
+class NodeDelete:
+    node: int
+
+
+@dataclass(eq=False)
+class NodeReplace:
+    node: int
+    new: Node | None
+
+
+@dataclass(eq=False)
+class FieldReplace:
+    node: int
+    field: str
+    value: Any
+
+
+@dataclass(eq=False)
+class IndexedValueInsert:
+    node: int
+    field: str
+    value: Any
+    position: int = -1
+
+
+@dataclass(eq=False)
+class IndexedValueDelete:
+    node: int
+    field: str
+    position: int = -1
+
+
+@dataclass(eq=False)
+class IndexedValueReplace:
+    node: int
+    field: str
+    value: Any
+    position: int = -1
+
+
+@dataclass(eq=False)
+class RouteInsert:
+    route: Route
+
+
+@dataclass(eq=False)
+class RouteDelete:
+    route_id: int
+
+
+@dataclass(eq=False)
+class RouteReplace:
+    route_id: int
+    out_node: int
+    out_field: str
+    in_node: int
+    in_field: str
+
+
+@dataclass(eq=False)
+class MultipleReplace:
+    node: int
+    values: dict[str, Any]
+
+
+@dataclass(eq=False)
+class MultipleIndexedReplace:
+    node: int
+    field: str
+    values: dict[int, Any]   # position -> value
+
+
+@dataclass(eq=False)
+class GlobalQuantizer:
+    node: Node | None        # a QuantizationParameter, or None/other to clear
+
+
+@dataclass(eq=False)
+class NodeDeleteEx:
+    node: int
+
+
+Command = Union[SceneReplace, NodeInsert, NodeDelete, NodeReplace, FieldReplace, IndexedValueInsert,
+                IndexedValueDelete, IndexedValueReplace, RouteInsert, RouteDelete, RouteReplace,
+                MultipleReplace, MultipleIndexedReplace, GlobalQuantizer, NodeDeleteEx]
+
+
+# --- stream ----------------------------------------------------------------------------------
+
+@dataclass
+class BifsConfig:
+    """BIFSConfig / BIFSv2Config (bifs.md §1), command-stream form."""
+    version: int = 1                 # 1 (OTI 1, BIFSConfig) or 2 (OTI 2, BIFSv2Config)
+    node_id_bits: int = 1
+    route_id_bits: int = 0
+    proto_id_bits: int = 0           # v2 only
+    use_3d_mesh_coding: bool = False  # v2 only
+    use_predictive_mf_field: bool = False  # v2 only
+    is_command_stream: bool = True
+    pixel_metric: bool = False
+    pixel_width: int = 0             # hasSize iff width or height != 0
+    pixel_height: int = 0
+    # BIFS-Anim form (is_command_stream False): the animated node IDs (raw coded values)
+    random_access: bool = False
+    anim_node_ids: list[int] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class AccessUnit:
+    time: int                        # composition time in ticks of ``BifsStream.timescale``
+    commands: list[Command] = field(default_factory=list)
+    is_rap: bool = True              # random access point (NHNT flag)
+
+
+@dataclass(eq=False)
+class BifsStream:
+    """A BIFS elementary stream: its config and access units (one command frame each)."""
+    config: BifsConfig
+    access_units: list[AccessUnit] = field(default_factory=list)
+    timescale: int = 1000

@@ -1,0 +1,288 @@
+"""What the ASCII .fap and .bap readers share: lines, tokens, header, mask-line lengths, warnings.
+
+Both formats are "header line, then per frame a mask line and a value line"
+(fba-stream.md §12, file-formats.md §1-§3).  The rules here are the liberal-reader rules of
+file-formats.md §3 and fba-stream-notes.md item 10:
+
+* lines whose first non-blank character is ``#`` are comments, anywhere; blank lines are skipped;
+  LF, CRLF and lone CR end lines; tokens are separated by any whitespace (TABs occur);
+* the header is ``VERSION NAME... FPS NFRAMES``, parsed from both ends (a name may hold spaces);
+  NFRAMES is advisory (a warning when it disagrees with the frames found);
+* the length of a mask line is tolerated: every line is first brought to the file's usual length
+  (the most common one), then the usual length is mapped to the track's column count.  A flag
+  that would have to be cut away but is 1 cannot be repaired and is a ParseError;
+* a value written with a fraction is rounded to the nearest integer (half away from zero), with
+  one warning per file: the format is integers (fba-stream.md §12.1 "Low-level values are
+  integers in FAPU"), and a fraction can only come from a tool that computed in floats;
+* frame numbers must be non-negative integers and strictly increasing (gaps allowed): the visage
+  encoder reads frames forward by number (fba-stream.md §12.1) and the FBA stream's skip counts
+  need increasing numbers, so a repeated or decreasing number is a ParseError rather than
+  something a reader could repair without guessing the order.
+
+Repaired oddities are collected and issued at the end as one ``FormatWarning`` each (never one
+per frame).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from collections import Counter
+from dataclasses import dataclass, field
+
+from ..errors import FormatWarning, ParseError
+
+_LINE_SPLIT = re.compile(r"\r\n|\n|\r")
+_TOKEN = re.compile(r"\S+")
+_INT = re.compile(r"[+-]?[0-9]+\Z")
+_FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?\Z")
+_INT64_LIMIT = 2 ** 62   # far beyond any FAP/BAP value; keeps numpy int64 arithmetic safe
+
+
+@dataclass
+class Line:
+    """One non-comment, non-blank line: its 1-based physical number, tokens and their columns."""
+
+    number: int
+    tokens: list[str]
+    columns: list[int]       # 1-based column of each token
+
+    def end_column(self, text_len: int | None = None) -> int:
+        if not self.tokens:
+            return 1
+        return self.columns[-1] + len(self.tokens[-1])
+
+
+def decode_text(data: bytes) -> str:
+    """Bytes of a text file -> str: UTF-8 (a BOM is dropped), falling back to Latin-1."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def content_lines(text: str) -> tuple[list[Line], int]:
+    """The lines that carry data, and the line number just past the end (for end-of-file errors)."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    physical = _LINE_SPLIT.split(text)
+    if physical and physical[-1] == "":
+        physical.pop()
+    out = []
+    for i, raw in enumerate(physical, start=1):
+        stripped = raw.lstrip()
+        if not stripped or stripped.startswith("#"):
+            continue
+        toks, cols = [], []
+        for m in _TOKEN.finditer(raw):
+            toks.append(m.group())
+            cols.append(m.start() + 1)
+        out.append(Line(i, toks, cols))
+    return out, len(physical) + 1
+
+
+class Warnings:
+    """Collects repaired oddities of one file and issues each kind once."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.rounded: list[tuple[int, int]] = []      # (line, column) of values given with a fraction
+        self.messages: list[str] = []
+
+    def add(self, message: str) -> None:
+        self.messages.append(message)
+
+    def issue(self, stacklevel: int = 3) -> None:
+        msgs = list(self.messages)
+        if self.rounded:
+            line, col = self.rounded[0]
+            msgs.append(f"{len(self.rounded)} value(s) were written with a fraction and were rounded "
+                        f"to the nearest integer (first at line {line}, column {col})")
+        for m in msgs:
+            warnings.warn(f"{self.source}: {m}", FormatWarning, stacklevel=stacklevel)
+
+
+def parse_int(tok: str, line: Line, i: int, source: str, what: str, warn: Warnings | None,
+              minimum: int | None = None) -> int:
+    """Token ``i`` of ``line`` as an integer.  Fractions are rounded (and recorded in ``warn``) when
+    ``warn`` is given, else they are an error."""
+    col = line.columns[i]
+    if _INT.match(tok):
+        v = int(tok)
+    elif _FLOAT.match(tok) and warn is not None:
+        x = float(tok)
+        if not math.isfinite(x):
+            raise ParseError(f"{what}: expected an integer, found {tok!r}", source=source,
+                             line=line.number, column=col)
+        v = int(math.floor(abs(x) + 0.5)) * (1 if x >= 0 else -1)
+        if v != x:
+            warn.rounded.append((line.number, col))
+    else:
+        raise ParseError(f"{what}: expected an integer, found {tok!r}", source=source,
+                         line=line.number, column=col)
+    if abs(v) >= _INT64_LIMIT:
+        raise ParseError(f"{what}: {tok} is out of range", source=source, line=line.number, column=col)
+    if minimum is not None and v < minimum:
+        raise ParseError(f"{what}: expected an integer >= {minimum}, found {tok!r}", source=source,
+                         line=line.number, column=col)
+    return v
+
+
+@dataclass
+class Header:
+    version: str
+    name: str
+    fps: float
+    nframes: int
+    line: Line
+
+
+def _looks_like_mask(line: Line) -> bool:
+    return len(line.tokens) >= 20 and all(t in ("0", "1") for t in line.tokens)
+
+
+def parse_header(lines: list[Line], eof_line: int, source: str, kind: str, example: str) -> Header:
+    """``VERSION NAME... FPS NFRAMES`` from the first data line (parsed from both ends)."""
+    expected = f"a header line '<version> <name> <fps> <nframes>' (e.g. '{example}')"
+    if not lines:
+        raise ParseError(f"empty {kind} file: expected {expected}", source=source, line=eof_line)
+    h = lines[0]
+    if _looks_like_mask(h):
+        raise ParseError(f"missing header: expected {expected}, found a mask line of "
+                         f"{len(h.tokens)} flags", source=source, line=h.number, column=1)
+    if len(h.tokens) < 3:
+        raise ParseError(f"header: expected {expected}, found {len(h.tokens)} token(s)",
+                         source=source, line=h.number, column=h.columns[0])
+    version, fps_tok, count_tok = h.tokens[0], h.tokens[-2], h.tokens[-1]
+    if not _FLOAT.match(version):
+        raise ParseError(f"header: expected a version number such as {example.split()[0]}, "
+                         f"found {version!r}", source=source, line=h.number, column=h.columns[0])
+    if not _FLOAT.match(fps_tok) or not (0 < float(fps_tok) < 1e6):
+        raise ParseError(f"header: expected a positive frame rate before the frame count, found "
+                         f"{fps_tok!r}", source=source, line=h.number, column=h.columns[-2])
+    if not _INT.match(count_tok) or int(count_tok) < 0:
+        raise ParseError(f"header: expected the number of frames (a non-negative integer) at the "
+                         f"end, found {count_tok!r}", source=source, line=h.number,
+                         column=h.columns[-1])
+    name = " ".join(h.tokens[1:-2])
+    return Header(version, name, float(fps_tok), int(count_tok), h)
+
+
+@dataclass
+class FramePair:
+    mask_line: Line
+    value_line: Line
+    flags: list[int] = field(default_factory=list)    # normalised to the track's columns
+
+
+def frame_pairs(lines: list[Line], eof_line: int, source: str) -> list[tuple[Line, Line]]:
+    """Lines after the header, paired as (mask line, value line)."""
+    body = lines[1:]
+    if len(body) % 2:
+        last = body[-1]
+        raise ParseError("the file ends after a mask line: expected a value line "
+                         "'<frame number> <values...>'", source=source, line=eof_line)
+    return [(body[i], body[i + 1]) for i in range(0, len(body), 2)]
+
+
+def _flags(line: Line, source: str) -> list[int]:
+    out = []
+    for i, t in enumerate(line.tokens):
+        if t == "0":
+            out.append(0)
+        elif t == "1":
+            out.append(1)
+        else:
+            raise ParseError(f"mask line: entry {i + 1} should be 0 or 1, found {t!r} (is a mask or "
+                             f"value line missing before this line?)", source=source,
+                             line=line.number, column=line.columns[i])
+    return out
+
+
+def _fit(flags: list[int], n: int, line: Line, source: str, why: str) -> list[int]:
+    """Cut or zero-pad ``flags`` to ``n`` entries; cutting away a 1 is an error."""
+    if len(flags) > n:
+        for i in range(n, len(flags)):
+            if flags[i]:
+                raise ParseError(f"mask line has {len(flags)} entries; {why}, but entry {i + 1} "
+                                 f"is 1, so the line cannot be repaired", source=source,
+                                 line=line.number, column=line.columns[i])
+        return flags[:n]
+    return flags + [0] * (n - len(flags))
+
+
+def normalise_masks(pairs: list[tuple[Line, Line]], *, columns: int, known: dict[int, str | None],
+                    source: str, warn: Warnings, kind: str) -> list[list[int]]:
+    """Mask flags of every frame, ``columns`` wide.
+
+    ``known`` maps tolerated mask lengths to None (silent) or to a warning text (a known dialect
+    whose extra entries are dropped, e.g. Greta's 69th FAP flag).  Lines of another length than
+    the file's usual one are cut or zero-padded to it (one warning for all of them); a usual
+    length not in ``known`` is cut or padded to ``columns`` with a warning.
+    """
+    raw = [_flags(m, source) for m, _ in pairs]
+    if not raw:
+        return []
+    counts = Counter(len(f) for f in raw)
+    usual = max(counts, key=lambda n: (counts[n], n in known))
+    odd = [(m.number, len(f)) for f, (m, _) in zip(raw, pairs) if len(f) != usual]
+    if odd:
+        detail = ", ".join(f"line {ln}: {k}" for ln, k in odd[:5]) + (", ..." if len(odd) > 5 else "")
+        warn.add(f"{len(odd)} mask line(s) had another number of entries than the file's usual "
+                 f"{usual} ({detail}); they were cut or zero-padded to {usual}")
+    fitted = [_fit(f, usual, m, source, f"the file's usual length is {usual}")
+              if len(f) != usual else f for f, (m, _) in zip(raw, pairs)]
+    if usual in known:
+        if known[usual]:
+            warn.add(f"{len(fitted)} frame(s) had {usual} mask entries; {known[usual]}")
+    else:
+        accepted = " or ".join(str(n) for n in known)
+        warn.add(f"mask lines have {usual} entries ({kind} files have {accepted}); "
+                 f"they were {'cut' if usual > columns else 'zero-padded'} to {columns}")
+    why = f"only {columns} {kind} parameters exist"
+    return [_fit(f, columns, m, source, why) if len(f) != columns else f
+            for f, (m, _) in zip(fitted, pairs)]
+
+
+def check_frame_number(fn: int, prev: int | None, line: Line, source: str) -> None:
+    if prev is not None and fn <= prev:
+        raise ParseError(f"frame number {fn} is not greater than the previous frame number {prev} "
+                         f"(frame numbers must increase; gaps are allowed)", source=source,
+                         line=line.number, column=line.columns[0])
+
+
+def header_count_warning(header: Header, nframes: int, warn: Warnings) -> None:
+    if header.nframes != nframes:
+        warn.add(f"the header says {header.nframes} frame(s) but the file holds {nframes}; "
+                 f"the header count was ignored")
+
+
+def format_number(x: float) -> str:
+    """A frame rate as the files write it: ``25`` rather than ``25.0``; otherwise shortest repr."""
+    if float(x).is_integer():
+        return str(int(x))
+    return repr(float(x))
+
+
+def clean_name(name: str, no_spaces: bool = False) -> str:
+    """A track name fit for a header line: whitespace runs become one space (``_`` when the
+    dialect's readers take a single token); an empty name becomes ``untitled``."""
+    parts = name.split()
+    out = ("_" if no_spaces else " ").join(parts)
+    return out or "untitled"
+
+
+def value_count_error(value_line: Line, mask_line: Line, expected: str, found: int,
+                      need: int, source: str) -> ParseError:
+    """The value line does not hold as many values as its mask line asks for."""
+    if found > need:
+        col = value_line.columns[1 + need]
+        detail = f"found {found}: the first extra value is at column {col}"
+    else:
+        col = value_line.end_column()
+        detail = f"found only {found}"
+    return ParseError(f"the mask line (line {mask_line.number}) asks for {expected} after the "
+                      f"frame number; {detail}", source=source, line=value_line.number, column=col)

@@ -1,0 +1,121 @@
+"""ASCII BAP files (``.bap``, versions 3.1 / 3.2 and Greta's "2.1"): liberal reader, writers.
+
+Layout (fba-stream.md §12.2, file-formats.md §2)::
+
+    <version> <name> <fps> <nframes>
+    <m1> ... <mN>                   one 0/1 flag per BAP 1..N (N = 186 for 3.1, 296 for 3.2,
+                                    295 for Greta)
+    <frame#> <one integer per masked BAP, ascending BAP number>
+
+The reader normalises every mask line to the 296 columns of a BapTrack: 186-, 295- and 296-entry
+lines are zero-padded silently (they are the three dialects in use); lines of another length are
+first cut or zero-padded to the file's usual length with one warning (VREng's ``101.bap`` has
+frames with 188 and 184 entries whose extra / missing entries are zeros).  The shared liberal
+rules (comments, CRLF/TABs, names with spaces, advisory header counts, rounding of fractions,
+strictly increasing frame numbers) are in :mod:`fbacodec.formats._asciiframes`.
+
+Writers (:func:`write_bap`) take an explicit dialect, see :data:`BAP_DIALECTS`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..animation import BapTrack
+from ..errors import EncodeError
+from ..fileio import read_input_bytes
+from ..tables import NUM_BAPS
+from ._asciiframes import (Warnings, check_frame_number, clean_name, content_lines, decode_text,
+                           format_number, frame_pairs, header_count_warning, normalise_masks,
+                           parse_header, parse_int, value_count_error)
+
+KNOWN_BAP_VERSIONS = ("2.1", "3.0", "3.1", "3.2")
+
+
+@dataclass(frozen=True)
+class BapDialect:
+    name: str
+    version: str
+    mask_entries: int
+    newline: str = "\n"
+
+
+BAP_DIALECTS: dict[str, BapDialect] = {
+    "3.2": BapDialect("3.2", "3.2", 296),
+    "3.1": BapDialect("3.1", "3.1", 186),
+    "greta": BapDialect("greta", "2.1", 295),
+}
+
+
+def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
+    """Read the text of a .bap file.  Raises ParseError (with line and column) on malformed
+    input; issues one FormatWarning per kind of repaired oddity."""
+    lines, eof_line = content_lines(text)
+    header = parse_header(lines, eof_line, source, "BAP", "3.2 hello.bap 15 49")
+    warn = Warnings(source)
+    if header.version not in KNOWN_BAP_VERSIONS:
+        warn.add(f"unknown BAP file version {header.version!r} (expected 3.1, 3.2 or Greta's 2.1);"
+                 f" read by its mask length")
+    pairs = frame_pairs(lines, eof_line, source)
+    masks = normalise_masks(pairs, columns=NUM_BAPS, source=source, warn=warn, kind="BAP",
+                            known={186: None, 295: None, 296: None})
+    n = len(pairs)
+    frame_numbers = np.zeros(n, np.int64)
+    mask = np.zeros((n, NUM_BAPS), bool)
+    values = np.zeros((n, NUM_BAPS), np.int64)
+    prev = None
+    for f, ((mline, vline), flags) in enumerate(zip(pairs, masks)):
+        toks = vline.tokens
+        fn = parse_int(toks[0], vline, 0, source, "frame number", None, minimum=0)
+        check_frame_number(fn, prev, vline, source)
+        prev = fn
+        frame_numbers[f] = fn
+        on = [k for k in range(NUM_BAPS) if flags[k]]
+        if len(toks) - 1 != len(on):
+            raise value_count_error(vline, mline, f"{len(on)} value(s)", len(toks) - 1, len(on),
+                                    source)
+        mask[f, on] = True
+        for j, k in enumerate(on):
+            values[f, k] = parse_int(toks[1 + j], vline, 1 + j, source, f"BAP {k + 1} value", warn)
+    header_count_warning(header, n, warn)
+    warn.issue()
+    return BapTrack(header.fps, frame_numbers, mask, values, header.name)
+
+
+def read_bap(path: str | os.PathLike, source: str | None = None) -> BapTrack:
+    """Read a .bap file (``-`` = stdin); bytes are decoded as UTF-8, else Latin-1."""
+    text = decode_text(read_input_bytes(path))
+    return parse_bap(text, source or ("<stdin>" if str(path) == "-" else str(path)))
+
+
+def write_bap(track: BapTrack, dialect: str = "3.2") -> str:
+    """The text of a .bap file for ``track`` in ``dialect`` (one of :data:`BAP_DIALECTS`).
+
+    Raises EncodeError when the dialect has too few mask entries for a masked BAP (3.1: BAPs
+    187-296; greta: BAP 296).  Names: whitespace runs become one space, an empty name
+    ``untitled``.
+    """
+    try:
+        d = BAP_DIALECTS[dialect]
+    except KeyError:
+        raise ValueError(f"unknown BAP dialect {dialect!r}; "
+                         f"choose one of {', '.join(BAP_DIALECTS)}") from None
+    beyond = np.nonzero(track.mask[:, d.mask_entries:].any(axis=0))[0]
+    if beyond.size:
+        first = d.mask_entries + 1 + int(beyond[0])
+        f = int(np.nonzero(track.mask[:, first - 1])[0][0])
+        raise EncodeError(f"BAP file dialect {d.name!r} has {d.mask_entries} BAPs, but BAP {first} "
+                          f"is used (frame {int(track.frame_numbers[f])}); "
+                          f"use dialect '3.2'")
+    out = [f"{d.version} {clean_name(track.name)} {format_number(track.frame_rate)} "
+           f"{track.nframes}{d.newline}"]
+    for f in range(track.nframes):
+        m = track.mask[f, :d.mask_entries]
+        out.append(" ".join("1" if b else "0" for b in m) + d.newline)
+        on = np.nonzero(m)[0]
+        out.append(" ".join([str(int(track.frame_numbers[f]))]
+                            + [str(int(v)) for v in track.values[f, on]]) + d.newline)
+    return "".join(out)

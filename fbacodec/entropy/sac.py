@@ -350,7 +350,8 @@ class SacDecoder:
     """Arithmetic decoder reading from a :class:`~fbacodec.bits.BitReader`."""
 
     __slots__ = ("reader", "past_end", "low", "high", "code", "zero_run", "fetched", "skip",
-                 "_p", "_start", "_stuffed", "_viol", "_viol_pos", "_past", "_check_at")
+                 "_p", "_start", "_stuffed", "_viol", "_viol_pos", "_past", "_check_at",
+                 "_w", "_wend")
 
     def __init__(self, reader, past_end: str = "error"):
         if past_end not in ("error", "zero"):
@@ -373,6 +374,8 @@ class SacDecoder:
         self._viol_pos = 0
         self._past = 0          # first fetch index past reader.end (0: none)
         self._check_at = 1 << 62
+        self._w = 0             # cache of raw bits [_wend - 64, _wend) as an integer
+        self._wend = -1
 
     # -- bits ---------------------------------------------------------------------------------
     def _raw_past(self, p: int) -> int:
@@ -400,6 +403,16 @@ class SacDecoder:
             self._viol_pos = p - 1
             self._check_at = min(self._check_at, self.fetched + 16)
         return 0, p
+
+    def _refill(self, p: int) -> None:
+        reader = self.reader
+        q = min(p + 64, reader.end)
+        if q > p:
+            self._w = ba2int(reader.bits[p:q])
+            self._wend = q
+        else:
+            self._w = 0
+            self._wend = -1
 
     def fetch(self) -> int:
         """One bit through stuffing and past-end handling (counted in ``fetched``)."""
@@ -505,13 +518,9 @@ class SacDecoder:
             clo = chi - model._freq[s]
         high = low - 1 + (width * chi) // total
         low = low + (width * clo) // total
-        # renormalise; fetch inline
-        reader = self.reader
-        bits = reader.bits
-        end = reader.end
-        p = self._p
-        zr = self.zero_run
-        nf = self.fetched
+        # renormalise.  The bits shifted into code do not influence the decisions (they depend
+        # on low/high only), so shift first and add the k fetched bits as one integer at the end.
+        k = 0
         while True:
             if high < Q2:
                 pass
@@ -527,28 +536,40 @@ class SacDecoder:
                 break
             low <<= 1
             high = (high << 1) | 1
-            nf += 1
-            if p < end:
-                b = bits[p]
+            code <<= 1
+            k += 1
+        nf = self.fetched
+        if k:
+            p = self._p
+            zr = self.zero_run
+            if zr + k <= 22:
+                # no stuffing bit can be due within these k fetches
+                wend = self._wend
+                if p + k > wend:
+                    self._refill(p)
+                    wend = self._wend
+                if p + k <= wend:
+                    v = (self._w >> (wend - p - k)) & ((1 << k) - 1)
+                    self._p = p + k
+                    nf += k
+                    self.fetched = nf
+                    self.zero_run = zr + k if v == 0 else (v & -v).bit_length() - 1
+                    code += v
+                else:
+                    v = 0
+                    for _ in range(k):
+                        v = (v << 1) | self.fetch()
+                    code += v
+                    nf = self.fetched
             else:
-                self.fetched = nf
-                b = self._raw_past(p)
-            p += 1
-            if zr == 22:
-                self.fetched = nf
-                b, p = self._stuffing(b, p)
-                zr = 0 if b else 1
-            elif b:
-                zr = 0
-            else:
-                zr += 1
-            code = (code << 1) | b
+                v = 0
+                for _ in range(k):
+                    v = (v << 1) | self.fetch()
+                code += v
+                nf = self.fetched
         self.low = low
         self.high = high
         self.code = code
-        self._p = p
-        self.zero_run = zr
-        self.fetched = nf
         if nf >= self._check_at:
             self._raise_if_inside(nf - 16)
         if model.adaptive:

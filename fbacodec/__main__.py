@@ -1,0 +1,5 @@
+"""``python -m fbacodec``: the same as the ``fbacodec`` console script."""
+
+from .cli import main
+
+main()

@@ -1,0 +1,432 @@
+"""FBA elementary stream decoder (fba-stream.md §1-§8, fba-stream-notes items 1-12).
+
+``decode_fba(data)`` parses the object start code (or the legacy 0x101), then planes until the end
+code 0x000001B1 or the end of the data, each optionally preceded by stuffing and a plane start code
+(0x1BB, legacy 0x103).  The end of the object is recognised only after a legal stuffing pattern
+(notes items 2, 3): a byte-aligned 0x000001xx alone may be plane data.
+
+Decoder state follows §8: each part (face, body) is (re)built by an intra plane that contains it;
+default FAP ranges (§6.3) are applied at the first face intra plane only (notes item 4: the §8
+reading); BAPs have no defaults.  Predictions use the reconstruction.  Output: one row per output
+frame; a plane's ``number_of_frames_to_skip`` delays the next plane and the plane's values are held
+through its skipped frames (notes item 6).  Output frame numbers start at 0.
+
+Every error is a positioned :class:`~fbacodec.errors.BitstreamError` (EndOfStreamError for
+truncation, UnsupportedError for DCT coding).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from bitarray.util import ba2int
+
+from ..animation import Animation, BapTrack, FapTrack
+from ..bits import BitReader
+from ..entropy.sac import Model, SacDecoder
+from ..errors import BitstreamError, FormatWarning, UnsupportedError
+from ..tables import NUM_BAPS, NUM_FAPS
+from . import quant as Qm
+from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
+                     FBA_OBJECT_START_CODE, LEGACY_OBJECT_START_CODE, LEGACY_PLANE_START_CODE,
+                     read_group_masks, read_minmax_table, read_plane_header, decode_frame_rate)
+
+__all__ = ["decode_fba", "FbaDecoded", "PlaneInfo", "MAX_OUTPUT_FRAMES"]
+
+#: Bound on decoded output frames (skip counts are 4 bits per 15 frames, so garbage could ask for
+#: millions); 2**17 frames is 87 minutes at 25 fps.
+MAX_OUTPUT_FRAMES = 1 << 17
+
+_PLANE_CODES = (FBA_OBJECT_PLANE_START_CODE, LEGACY_PLANE_START_CODE)
+_DEFAULT_FRAME_RATE = 30.0       # §3.2 when no rate was ever sent
+
+
+@dataclass
+class PlaneInfo:
+    index: int
+    frame: int                     # output frame number of this plane
+    is_intra: bool
+    skip: int                      # number_of_frames_to_skip
+    start_bit: int                 # first bit of the plane header
+    # end_bit: after the plane data, or after its stuffing when a plane start code follows
+    end_bit: int
+    paramset: int = 0
+    bits: dict = field(default_factory=dict)
+    fap_quant: int | None = None
+    bap_quant: int | None = None
+    time_code: tuple | None = None
+
+
+@dataclass
+class FbaDecoded:
+    animation: Animation
+    planes: list
+    container_bits: dict
+    frame_rate: float
+    total_bits: int
+
+
+class _Part:
+    """Decoder state of one part (§8)."""
+
+    __slots__ = ("layout", "seen", "mask", "active", "quant", "steps", "imin", "imax", "pmin",
+                 "pmax", "inter_models", "prev", "coding_type", "defaults_applied", "group_of",
+                 "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "lowactive")
+
+    def __init__(self, layout):
+        n = layout.nparams
+        self.layout = layout
+        self.seen = False
+        self.mask = [False] * n
+        self.active = []
+        self.quant = 0
+        self.steps = [0] * n
+        self.imin = [0] * n
+        self.imax = [0] * n
+        self.pmin = [0] * n
+        self.pmax = [0] * n
+        self.inter_models = None
+        self.prev = [0] * n
+        self.coding_type = 0
+        self.defaults_applied = False
+        self.group_of = layout.group_of
+        self.ve_B = Qm.VE_VALUE_MAX
+        self.ve_models = None
+        self.ve_prev = [0] * 7
+        self.ve_flags = [0, 0, 0]          # viseme_def, init_face, expression_def
+        self.vis_on = False
+        self.exp_on = False
+
+
+def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_step: str,
+                            bap_table: str):
+    """quant, masks, gender, coding_type, range flags and tables of an intra plane part."""
+    layout = part.layout
+    pos = r.pos
+    q = r.read(5, "fap_quant" if is_face else "bap_quant")
+    mask, _types = read_group_masks(r, layout, strict=strict)
+    r.read_bit("suggested_gender")
+    ct_pos = r.pos
+    ct = r.read_bit("coding_type")
+    if ct == 1:
+        raise UnsupportedError("DCT coding (coding_type 1) is not supported", ct_pos,
+                               what=r.what)
+    flags = r.read(4, "is_i_new_max/min, is_p_new_max/min")
+    part.quant = q
+    part.coding_type = ct
+    part.mask = mask
+    if is_face:
+        scaler = Qm.range_scaler(q)
+        part.steps = Qm.fap_steps(q)
+        if not part.defaults_applied:
+            for i in range(2, NUM_FAPS):
+                ti, tp = Qm.FAP_DEFAULT_T[i]
+                part.imax[i] = Qm.range_from_t(ti, scaler)
+                part.imin[i] = -part.imax[i]
+                part.pmax[i] = Qm.range_from_t(tp, scaler)
+                part.pmin[i] = -part.pmax[i]
+            part.defaults_applied = True
+        part.ve_B = Qm.ve_blend_range(q, part.ve_B)
+    else:
+        scaler = Qm.range_scaler(Qm.BAP_PRED_SCALE[q])
+        part.steps = Qm.bap_steps(q, bap_table)
+    tables = (part.imax, part.imin, part.pmax, part.pmin)
+    names = ("i_new_max", "i_new_min", "p_new_max", "p_new_min")
+    for k in range(4):
+        if flags & (8 >> k):
+            t = [None] * layout.nparams
+            read_minmax_table(r, layout, mask, t, strict=strict, what=f"{layout.name} {names[k]}")
+            dst = tables[k]
+            sign = -1 if k % 2 else 1
+            for i in layout.coding_order:
+                if t[i] is not None:
+                    dst[i] = sign * Qm.range_from_t(t[i], scaler)
+    part.active = [i for i in layout.coding_order if mask[i]]
+    part.inter_models = None
+    part.seen = True
+    if is_face:
+        part.vis_on = mask[0]
+        part.exp_on = mask[1]
+        part.ve_models = None
+    return r.pos - pos
+
+
+def _ve_ranges(B):
+    # intra alphabet sizes and inter offsets of the 7 sub-parameters (§6.4)
+    R = [14, 14, B, 6, B, 6, B]
+    return R
+
+
+def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active") -> FbaDecoded:
+    """Decode an FBA elementary stream (see the module docstring).
+
+    ``bap_step_table`` selects the BQP table (§7.3; not signalled in the stream).  ``strict``
+    turns repairable oddities (wrong marker bits, non-zero trailing data) into errors."""
+    r = BitReader(data, what="FBA stream")
+    total_bits = r.end
+    container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
+                 "end_code": 0, "padding": 0}
+    code = r.read(32, "fba_object_start_code")
+    if code not in (FBA_OBJECT_START_CODE, LEGACY_OBJECT_START_CODE):
+        raise r.error("not an FBA stream", pos=0, expected="fba_object_start_code 0x000001BA",
+                      found=f"0x{code:08X}")
+    container["object_start_code"] = 32
+    if bap_step_table not in Qm.BAP_STEP_TABLES:
+        raise ValueError(f"bap_step_table must be 'active' or 'standard'")
+    bap_table = bap_step_table
+    face = _Part(FAP_LAYOUT)
+    body = _Part(BAP_LAYOUT)
+    sac = SacDecoder(r, past_end="error")
+    planes: list[PlaneInfo] = []
+    face_rows = []       # per plane: (mask tuple, values list, viseme list, expr list) or None
+    body_rows = []
+    repeats = []
+    frame = 0
+    frame_rate = None
+    paramset_seen = 0
+    bits = r.bits
+
+    while True:
+        if not planes:
+            # optional plane start code before the first plane: (stuffing +) 0x1BB; both go to
+            # the container bits
+            if r.remaining() >= 32 and r.peek(32) in _PLANE_CODES:
+                r.pos += 32
+                container["plane_start_codes"] += 32
+            elif r.remaining() >= 40 and r.peek(8) == 0x7F and \
+                    ba2int(bits[r.pos + 8:r.pos + 40]) in _PLANE_CODES:
+                r.pos += 40
+                container["plane_start_codes"] += 40
+        start_bit = r.pos
+        hdr_start = r.pos
+        h = read_plane_header(r, strict=strict)
+        info = PlaneInfo(len(planes), frame, h.is_intra, h.skip, start_bit, 0, h.paramset)
+        info.time_code = h.time_code
+        pbits = {"header": r.pos - hdr_start}
+        if paramset_seen and h.paramset != paramset_seen:
+            warnings.warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
+                          f"{paramset_seen} to {h.paramset}", FormatWarning, stacklevel=2)
+        paramset_seen = h.paramset
+        if h.frame_rate is not None:
+            fr = decode_frame_rate(*h.frame_rate)
+            if fr == 0:
+                warnings.warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", FormatWarning,
+                              stacklevel=2)
+            else:
+                frame_rate = fr
+        if h.paramset & 1:
+            face_rows.append(_decode_face(r, sac, face, h.is_intra, strict, pbits, hdr_start))
+            info.fap_quant = face.quant
+        else:
+            face_rows.append(None)
+        if h.paramset & 2:
+            body_rows.append(_decode_body(r, sac, body, h.is_intra, strict, pbits, hdr_start,
+                                          bap_table))
+            info.bap_quant = body.quant
+        else:
+            body_rows.append(None)
+        repeats.append(h.skip + 1)
+        frame += h.skip + 1
+        if frame > MAX_OUTPUT_FRAMES:
+            raise r.error(f"more than {MAX_OUTPUT_FRAMES} output frames (skip counts)",
+                          pos=hdr_start)
+        info.end_bit = r.pos
+        info.bits = pbits
+        planes.append(info)
+        # -- what follows: end code, plane start code, end of data or the next plane --------
+        e = r.pos
+        if e >= r.end:
+            break
+        k = 8 - e % 8
+        rest = r.end - e
+        stuff_ok = rest >= k and ba2int(bits[e:e + k]) == (1 << (k - 1)) - 1
+        if stuff_ok and rest >= k + 32:
+            nxt = ba2int(bits[e + k:e + k + 32])
+            if nxt == END_CODE:
+                container["final_stuffing"] = k
+                container["end_code"] = 32
+                r.pos = e + k + 32
+                break
+            if nxt in _PLANE_CODES:
+                # the stuffing belongs to this plane (its next_start_code()), the code to the
+                # container
+                r.pos = e + k + 32
+                info.end_bit = e + k
+                pbits["stuffing"] = k
+                container["plane_start_codes"] += 32
+                continue
+        if stuff_ok and rest == k:
+            container["final_stuffing"] = k      # stuffing then end of data, no end code
+            r.pos = r.end
+            break
+        if rest < 8 and not bits[e:r.end].any():
+            r.pos = r.end                        # zero padding to a byte boundary
+            container["padding"] += rest
+            break
+        # otherwise the next plane follows directly
+    # trailing bytes after the end code
+    if r.pos < r.end:
+        container["padding"] += r.end - r.pos
+        if strict and bits[r.pos:r.end].any():
+            raise r.error("data after the FBA end code", pos=r.pos)
+    if not planes:
+        raise r.error("FBA object without planes")
+    fr = frame_rate if frame_rate is not None else _DEFAULT_FRAME_RATE
+    anim = _build_animation(face_rows, body_rows, repeats, fr)
+    return FbaDecoded(anim, planes, container, fr, total_bits)
+
+
+# -- face ------------------------------------------------------------------------------------
+
+def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int):
+    group_bits = [0] * 11
+    if is_intra:
+        pbits["fap_header"] = _read_part_intra_header(r, part, True, strict, "fap", "active")
+    elif not part.seen:
+        raise r.error("P plane with FAP data before any intra plane with FAP data", pos=hdr_pos)
+    empty = 0
+    prev = part.prev
+    ve = part.ve_prev
+    B = part.ve_B
+    fq = part.quant
+    R = (14, 14, B, 6, B, 6, B)
+    if is_intra:
+        ve_models = None
+    else:
+        if part.ve_models is None:
+            part.ve_models = [Model(2 * R[k] + 1, True) for k in range(7)]
+        ve_models = part.ve_models
+    # FAP 1 viseme segment, then viseme_def
+    if part.vis_on:
+        p0 = r.pos
+        sac.start()
+        for k in (0, 1, 2):
+            if is_intra:
+                s = sac.decode(Model(R[k] + 1, False))
+                ve[k] = s if k != 2 else Qm.dequant(s, fq)
+            else:
+                s = sac.decode(ve_models[k]) - R[k]
+                ve[k] = ve[k] + (s if k != 2 else Qm.dequant(s, fq))
+        sac.end_segment()
+        part.ve_flags[0] = r.read_bit("viseme_def")
+        group_bits[1] += r.pos - p0
+    if part.exp_on:
+        p0 = r.pos
+        sac.start()
+        for k in (3, 4, 5, 6):
+            quantised = k in (4, 6)
+            if is_intra:
+                s = sac.decode(Model(R[k] + 1, False))
+                ve[k] = Qm.dequant(s, fq) if quantised else s
+            else:
+                s = sac.decode(ve_models[k]) - R[k]
+                ve[k] = ve[k] + (Qm.dequant(s, fq) if quantised else s)
+        sac.end_segment()
+        part.ve_flags[1] = r.read_bit("init_face")
+        part.ve_flags[2] = r.read_bit("expression_def")
+        group_bits[1] += r.pos - p0
+    # low-level FAP segment (always present)
+    _low_segment(r, sac, part, is_intra, group_bits)
+    for g in range(1, 11):
+        if group_bits[g]:
+            pbits[f"fap_group_{g}"] = group_bits[g]
+    if group_bits[0]:
+        pbits["fap_header"] = pbits.get("fap_header", 0) + group_bits[0]
+    mask = part.mask
+    values = [prev[i] if mask[i] else 0 for i in range(NUM_FAPS)]
+    values[0] = values[1] = 0
+    vis = [ve[0], ve[1], ve[2], part.ve_flags[0]] if part.vis_on else [0, 0, 0, 0]
+    exp = ([ve[3], ve[4], ve[5], ve[6], part.ve_flags[1], part.ve_flags[2]] if part.exp_on
+           else [0] * 6)
+    return (mask, values, vis, exp)
+
+
+def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
+    """One arithmetic segment with the values of the active parameters, in coding order.
+
+    Bits are attributed per symbol from the decoder's fetch count; the flush bits (and any
+    stuffing bits) go to the group of the last symbol, an empty segment's 2 bits to the part
+    header (index 0)."""
+    active = part.active
+    prev = part.prev
+    steps = part.steps
+    group_of = part.group_of
+    p0 = r.pos
+    sac.start()
+    f_last = sac.fetched
+    g = 0
+    decode = sac.decode
+    if is_intra:
+        imin = part.imin
+        imax = part.imax
+        for i in active:
+            lo = imin[i]
+            s = decode(Model(imax[i] - lo + 1, False))
+            prev[i] = (s + lo) * steps[i] if steps[i] else s + lo
+            g = group_of[i]
+            f = sac.fetched
+            group_bits[g] += f - f_last
+            f_last = f
+    else:
+        models = part.inter_models
+        if models is None:
+            pmin = part.pmin
+            pmax = part.pmax
+            models = part.inter_models = {i: Model(pmax[i] - pmin[i] + 1, True) for i in active}
+        pmin = part.pmin
+        for i in active:
+            s = decode(models[i]) + pmin[i]
+            st = steps[i]
+            prev[i] += s * st if st else s
+            g = group_of[i]
+            f = sac.fetched
+            group_bits[g] += f - f_last
+            f_last = f
+    sac.end_segment()
+    used = (f_last - 16) if active else 0
+    group_bits[g] += (r.pos - p0) - used
+
+
+# -- body ------------------------------------------------------------------------------------
+
+def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int,
+                 bap_table: str):
+    group_bits = [0] * 25
+    if is_intra:
+        pbits["bap_header"] = _read_part_intra_header(r, part, False, strict, "bap", bap_table)
+    elif not part.seen:
+        raise r.error("P plane with BAP data before any intra plane with BAP data", pos=hdr_pos)
+    _low_segment(r, sac, part, is_intra, group_bits)
+    for g in range(1, 25):
+        if group_bits[g]:
+            pbits[f"bap_group_{g}"] = group_bits[g]
+    if group_bits[0]:
+        pbits["bap_header"] = pbits.get("bap_header", 0) + group_bits[0]
+    mask = part.mask
+    prev = part.prev
+    return (mask, [prev[i] if mask[i] else 0 for i in range(NUM_BAPS)])
+
+
+# -- output ----------------------------------------------------------------------------------
+
+def _build_animation(face_rows, body_rows, repeats, fr) -> Animation:
+    rep = np.asarray(repeats, dtype=np.int64)
+    nout = int(rep.sum())
+    frames = np.arange(nout, dtype=np.int64)
+    face = body = None
+    if any(x is not None for x in face_rows):
+        rows = [x if x is not None else ([False] * NUM_FAPS, [0] * NUM_FAPS, [0] * 4, [0] * 6)
+                for x in face_rows]
+        mask = np.repeat(np.array([x[0] for x in rows], dtype=bool), rep, axis=0)
+        vals = np.repeat(np.array([x[1] for x in rows], dtype=np.int64), rep, axis=0)
+        vis = np.repeat(np.array([x[2] for x in rows], dtype=np.int64), rep, axis=0)
+        exp = np.repeat(np.array([x[3] for x in rows], dtype=np.int64), rep, axis=0)
+        face = FapTrack(fr, frames.copy(), mask, vals, vis, exp)
+    if any(x is not None for x in body_rows):
+        rows = [x if x is not None else ([False] * NUM_BAPS, [0] * NUM_BAPS) for x in body_rows]
+        mask = np.repeat(np.array([x[0] for x in rows], dtype=bool), rep, axis=0)
+        vals = np.repeat(np.array([x[1] for x in rows], dtype=np.int64), rep, axis=0)
+        body = BapTrack(fr, frames.copy(), mask, vals)
+    return Animation(face, body, {})

@@ -10,7 +10,7 @@ Model
     :meth:`Model.reset`.  ``freq`` and the descending ``cum`` (``cum[0]`` = total, ``cum[n]`` = 0,
     symbol s owns ``[cum[s+1], cum[s])``) are computed snapshots (lists); internally the model keeps a
     Fenwick tree so that search and update cost O(log n) instead of O(n) (real FBA alphabets are
-    121 * t + 1 wide and the symbols sit in the middle).  ``update(s)`` rescales (halving, rounding
+    120 t + 1 wide and the symbols sit in the middle).  ``update(s)`` rescales (halving, rounding
     up) when the total equals ``MAX_FREQUENCY`` = 16383 exactly, then counts s.  A non-adaptive
     (intra) model never changes.
 

@@ -165,9 +165,12 @@ def _sniff_ascii(data: bytes) -> str | None:
     return None
 
 
-def detect_kind(path: str, data: bytes, forced: str | None = None) -> str:
+def detect_kind(path: str, data: bytes, forced: str | None = None,
+                default: str | None = None) -> str:
     """The kind of an input (one of FBA_KINDS + SCENE_KINDS): forced, by extension, by the JSON
-    ``"format"`` key, or by content (stdin, unknown extensions)."""
+    ``"format"`` key, or by content (stdin, unknown extensions); ``default`` when the content
+    does not tell (the command's natural input, e.g. ``fba`` for decode: its decoder then says
+    precisely what is wrong)."""
     name = "<stdin>" if path == "-" else path
     if forced:
         return forced
@@ -181,16 +184,18 @@ def detect_kind(path: str, data: bytes, forced: str | None = None) -> str:
     kind = _sniff_ascii(data)
     if kind:
         return kind
+    if default:
+        return default
     raise CliError(f"{name}: cannot tell what kind of file this is; name it .fap, .bap, .json, "
                    f".fba, .bt, .bifs or .nhnt, or use --input-format")
 
 
-def read_input(path: str, forced: str | None = None) -> Input:
+def read_input(path: str, forced: str | None = None, default: str | None = None) -> Input:
     name = "<stdin>" if path == "-" else path
     if path != "-" and Path(path).is_dir():
         raise CliError(f"{path}: is a directory, not an input file")
     data = read_input_bytes(path)
-    return Input(path, name, data, detect_kind(path, data, forced))
+    return Input(path, name, data, detect_kind(path, data, forced, default))
 
 
 # --------------------------------------------------------------------------------------------
@@ -480,7 +485,7 @@ def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, i
         for extra in (bap_out, fap_out):
             if extra is not None:
                 _check_output_path(extra)
-        inp = read_input(input, input_format)
+        inp = read_input(input, input_format, default="fba")
         if inp.kind in SCENE_KINDS:
             _bifs_tool("cli_decode")(inp, output, fmt, {"dialect": dialect, "strict": strict})
             return
@@ -578,7 +583,7 @@ def stats(input, as_json, plot_path, strict, input_format):
             _check_output_path(plot_path, "plot")
             if plot_path == "-" and as_json:
                 raise click.UsageError("--json and --plot - both want stdout")
-        inp = read_input(input, input_format)
+        inp = read_input(input, input_format, default="fba")
         if inp.kind in SCENE_KINDS:
             res = _bifs_tool("cli_stats")(inp, as_json)
             click.echo(json.dumps(_jsonable(res), indent=2) if isinstance(res, dict)

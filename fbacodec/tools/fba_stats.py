@@ -249,7 +249,7 @@ def format_stats(stats: dict, name: str | None = None) -> str:
                          f"(over coded planes, mean {b['mean']:.1f})")
     for typ in ("intra", "inter"):
         s = stats[typ]
-        kv(f"{typ} planes", f"{s['planes']:>5}, {s['bits']} bits ({_pct(s['bits'], t).strip()}), "
+        kv(f"{typ} planes", f"{s['planes']} ({s['bits']} bits, {_pct(s['bits'], t).strip()}), "
                             f"mean {s['bits_per_plane']['mean']:.1f} bits/plane")
     k = stats["by_kind"]
     kv("by kind", ", ".join(f"{n} {k[n]} ({_pct(k[n], t).strip()})" for n in k))

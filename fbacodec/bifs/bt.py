@@ -1,0 +1,1345 @@
+"""BT, the MPEG-4 BIFS text format that GPAC's MP4Box reads and dumps (bifs.md §8), and VRML97.
+
+:func:`read_bt` turns BT (or a ``#VRML V2.0 utf8`` file built from the same nodes) into the scene
+model of :mod:`fbacodec.bifs.scene`; :func:`write_bt` prints a scene back in MP4Box's dump style.
+Field values are untyped text in BT: the node tables (:mod:`fbacodec.bifs.nodetables`) give each
+field its type, and the reader converts to the model's types (floats rounded to float32, as GPAC
+stores every scene float; SFTime stays float64).
+
+Node IDs (bifs.md §8): DEF'd nodes are numbered 1, 2, 3, ... in order of first DEF in the text, as
+MP4Box's BT loader does.  A DEF name of GPAC's dump form ``N<k>`` takes ID k+1 (so a ``_dec.bt``
+re-reads to the IDs of the bitstream it was dumped from); the other names take the free IDs in
+order of appearance.  A comment ``# fbacodec:ids NAME=ID ...`` (written by :func:`write_bt` only
+when text order cannot express the IDs) fixes IDs explicitly; MP4Box ignores it.  Route IDs work
+the same way with ``R<k>`` names.
+
+Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
+
+==============================================  ==========================================
+``REPLACE SCENE BY node`` [``ROUTE`` ...]       SceneReplace (following ROUTEs fold into it)
+``REPLACE X BY node``                           NodeReplace
+``REPLACE X.f BY value``                        FieldReplace
+``REPLACE X.f[i] BY value``                     IndexedValueReplace
+``REPLACE ROUTE R BY A.f TO B.g``               RouteReplace
+``INSERT AT X.children[i] node``                NodeInsert (position i)
+``APPEND TO X.children node``                   NodeInsert (position -1, the end)
+``INSERT X.f[i] value`` / ``APPEND TO X.f v``   IndexedValueInsert
+``INSERT ROUTE [DEF R] A.f TO B.g``, ``ROUTE``  RouteInsert
+``DELETE X`` / ``DELETE X.f[i]``                NodeDelete / IndexedValueDelete
+``DELETE ROUTE R``                              RouteDelete
+``XDELETE X``                                   NodeDeleteEx
+``GLOBALQP node``                               GlobalQuantizer
+``MULTIPLEREPLACE X { f value ... }``           MultipleReplace
+``MULTIPLEINDREPLACE X.f [ [i] value ... ]``    MultipleIndexedReplace
+==============================================  ==========================================
+
+Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
+``"od:N"`` is an object-descriptor reference (:class:`ODUrl`), any other string a URL.
+PROTO / EXTERNPROTO are rejected ("PROTO not supported").
+
+The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` (nested dicts with
+a ``"_type"`` key, lists for ``[...]``); its scene ES_Descriptor's ``BIFSConfig`` /
+``BIFSv2Config`` becomes ``BtDocument.config``, with MP4Box's overrides applied (bifs.md §1:
+``nodeIDbits = max(given, bitsize(max node ID), 1)``, ``routeIDbits = bitsize(max route ID)``;
+``pixelMetric`` absent means TRUE, as MP4Box assumes).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+from dataclasses import dataclass, field
+from typing import Any, Iterable
+
+from ..errors import EncodeError, ParseError
+from . import nodetables as nt
+from .scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
+                    IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
+                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
+                    NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
+                    SceneReplace, SFImage)
+
+__all__ = ["BtDocument", "read_bt", "write_bt", "format_float32", "to_float32", "auto_name"]
+
+MAX_DEPTH = 200          # node nesting limit: deeper input is rejected instead of blowing the stack
+INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
+
+_AUTO_NODE = re.compile(r"N(\d+)\Z")
+_AUTO_ROUTE = re.compile(r"R(\d+)\Z")
+_NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\Z")
+_INT = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|\d+)\Z")
+_DELIMS = set(' \t\r\n\f\v,{}[]"#')
+
+
+# --- float32 helpers (shared with scenejson) ------------------------------------------------
+
+def to_float32(v: float) -> float:
+    """``v`` rounded to the nearest float32, as a Python float; OverflowError beyond FLT_MAX."""
+    if math.isnan(v) or math.isinf(v):
+        return v
+    return struct.unpack(">f", struct.pack(">f", v))[0]
+
+
+def format_float32(v: float) -> str:
+    """The shortest ``%g`` text that reads back to the same float32 as ``v``."""
+    f = to_float32(v)
+    if math.isnan(f) or math.isinf(f):
+        raise EncodeError(f"cannot write {v!r} as a BIFS float")
+    for p in range(1, 10):
+        s = "%.*g" % (p, f)
+        if to_float32(float(s)) == f:
+            return s
+    return "%.9g" % f        # not reached: 9 digits always identify a float32
+
+
+def auto_name(node_id: int) -> str:
+    """GPAC's dump name of a DEF'd node without a name: ``N<id-1>``."""
+    return f"N{node_id - 1}"
+
+
+# --- document --------------------------------------------------------------------------------
+
+@dataclass
+class BtDocument:
+    stream: BifsStream
+    config: BifsConfig | None = None          # from the IOD's BIFSConfig block, None without one
+    names: dict[str, int] = field(default_factory=dict)        # DEF name -> node ID
+    route_names: dict[str, int] = field(default_factory=dict)  # DEF name -> route ID
+    iod: dict | None = None                   # the InitialObjectDescriptor block, raw
+    vrml: bool = False                        # the text had a "#VRML V2.0" header
+
+
+# --- tokenizer -------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Tok:
+    kind: str        # "word", "num", "str", "punct", "eof"
+    text: str        # word/number text, string value, punct char
+    line: int
+    col: int
+
+    def describe(self) -> str:
+        if self.kind == "eof":
+            return "end of file"
+        if self.kind == "str":
+            return f"string {self.text!r}"
+        if self.kind == "num":
+            return f"number {self.text}"
+        if self.kind == "punct":
+            return f"'{self.text}'"
+        return f"'{self.text}'"
+
+
+def _tokenize(text: str, source: str) -> tuple[list[_Tok], list[tuple[str, int, int]]]:
+    """Tokens, and the ``# fbacodec:ids`` pragma entries (name, id, line)."""
+    toks: list[_Tok] = []
+    pragmas: list[tuple[str, int, int]] = []
+    i, n = 0, len(text)
+    line, lstart = 1, 0
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line += 1
+            lstart = i + 1
+            i += 1
+            continue
+        if c in " \t\r\f\v,":
+            i += 1
+            continue
+        col = i - lstart + 1
+        if c == "#":
+            j = text.find("\n", i)
+            j = n if j < 0 else j
+            comment = text[i + 1:j].strip()
+            if comment.startswith("fbacodec:ids"):
+                for item in comment[len("fbacodec:ids"):].split():
+                    name, _, num = item.partition("=")
+                    if not name or not num.isdigit() or int(num) < 1:
+                        raise ParseError(f"bad fbacodec:ids entry {item!r}, expected NAME=ID",
+                                         source=source, line=line, column=col)
+                    pragmas.append((name, int(num), line))
+            i = j
+            continue
+        if c in "{}[].":
+            if c == "." and i + 1 < n and text[i + 1].isdigit():
+                pass        # a number like .5
+            else:
+                toks.append(_Tok("punct", c, line, col))
+                i += 1
+                continue
+        if c == '"':
+            j = i + 1
+            buf = []
+            sline, scol = line, col
+            while True:
+                if j >= n:
+                    raise ParseError("unterminated string", source=source, line=sline, column=scol)
+                d = text[j]
+                if d == "\\" and j + 1 < n:
+                    buf.append(text[j + 1])
+                    if text[j + 1] == "\n":
+                        line += 1
+                        lstart = j + 2
+                    j += 2
+                    continue
+                if d == '"':
+                    break
+                if d == "\n":
+                    line += 1
+                    lstart = j + 1
+                buf.append(d)
+                j += 1
+            toks.append(_Tok("str", "".join(buf), sline, scol))
+            i = j + 1
+            continue
+        if c in "+-0123456789.":
+            j = i
+            while j < n and text[j] not in _DELIMS:
+                j += 1
+            word = text[i:j]
+            if not _NUMBER.match(word):
+                raise ParseError(f"bad number {word!r}", source=source, line=line, column=col)
+            toks.append(_Tok("num", word, line, col))
+            i = j
+            continue
+        j = i
+        while j < n and text[j] not in _DELIMS and text[j] != ".":
+            j += 1
+        toks.append(_Tok("word", text[i:j], line, col))
+        i = j
+    toks.append(_Tok("eof", "", line, i - lstart + 1))
+    return toks, pragmas
+
+
+# --- ID assignment ---------------------------------------------------------------------------
+
+def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int], dict[str, int]]:
+    """DEF name -> ID for nodes and for routes (see the module docstring)."""
+    node_names: list[_Tok] = []
+    route_names: list[_Tok] = []
+    for k, t in enumerate(toks[:-2]):
+        if t.kind == "word" and t.text == "DEF" and toks[k + 1].kind == "word":
+            nxt = toks[k + 2]
+            (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
+                toks[k + 1])
+    fixed = {}
+    for name, num, line in pragmas:
+        if name in fixed and fixed[name] != num:
+            raise ParseError(f"fbacodec:ids gives {name} two IDs", source=source, line=line)
+        fixed[name] = num
+
+    def assign(names: list[_Tok], auto: re.Pattern, what: str) -> dict[str, int]:
+        out: dict[str, int] = {}
+        taken: dict[int, str] = {}
+
+        def take(name: str, num: int, tok: _Tok | None) -> None:
+            if num in taken and taken[num] != name:
+                raise ParseError(f"{what} names {taken[num]!r} and {name!r} both want ID {num}",
+                                 source=source, line=tok.line if tok else None,
+                                 column=tok.col if tok else None)
+            out[name] = num
+            taken[num] = name
+
+        for t in names:
+            if t.text in fixed:
+                take(t.text, fixed[t.text], t)
+        for t in names:
+            m = auto.match(t.text)
+            if t.text not in out and m:
+                take(t.text, int(m.group(1)) + 1, t)
+        nxt = 1
+        for t in names:
+            if t.text not in out:
+                while nxt in taken:
+                    nxt += 1
+                take(t.text, nxt, t)
+        return out
+
+    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _AUTO_ROUTE, "route")
+
+
+# --- parser ----------------------------------------------------------------------------------
+
+_COMMAND_WORDS = {"REPLACE", "INSERT", "APPEND", "DELETE", "XDELETE", "GLOBALQP",
+                  "MULTIPLEREPLACE", "MULTIPLEINDREPLACE", "ROUTE", "DEF", "XREPLACE",
+                  "INSERTPROTO", "DELETEPROTO", "UPDATE"}
+
+
+def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
+    if ndt is None or ndt == "SFWorldNode":
+        return True
+    return any(m["ndt"] == ndt for m in nt.node_def(node_type).ndt_membership)
+
+
+class _Parser:
+    def __init__(self, text: str, source: str):
+        self.source = source
+        self.toks, pragmas = _tokenize(text, source)
+        self.k = 0
+        self.node_ids, self.route_ids = _assign_ids(self.toks, pragmas, source)
+        self.defined: dict[str, Node] = {}          # DEF name -> the current Node of that name
+        self.scope: set[str] = set()                # names DEF'd in the current command
+        self.depth = 0
+        self.max_route_id = 0
+        self.vrml = False
+        self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
+
+    # token helpers
+    def peek(self, ahead: int = 0) -> _Tok:
+        return self.toks[min(self.k + ahead, len(self.toks) - 1)]
+
+    def next(self) -> _Tok:
+        t = self.toks[self.k]
+        if t.kind != "eof":
+            self.k += 1
+        return t
+
+    def error(self, msg: str, tok: _Tok | None = None) -> ParseError:
+        tok = tok or self.peek()
+        return ParseError(msg, source=self.source, line=tok.line, column=tok.col)
+
+    def expected(self, what: str, tok: _Tok | None = None) -> ParseError:
+        tok = tok or self.peek()
+        return self.error(f"expected {what}, found {tok.describe()}", tok)
+
+    def is_word(self, text: str, ahead: int = 0) -> bool:
+        t = self.peek(ahead)
+        return t.kind == "word" and t.text == text
+
+    def is_punct(self, ch: str, ahead: int = 0) -> bool:
+        t = self.peek(ahead)
+        return t.kind == "punct" and t.text == ch
+
+    def expect_punct(self, ch: str, context: str = "") -> _Tok:
+        if not self.is_punct(ch):
+            raise self.expected(f"'{ch}'" + (f" {context}" if context else ""))
+        return self.next()
+
+    def expect_word(self, what: str) -> _Tok:
+        t = self.peek()
+        if t.kind != "word":
+            raise self.expected(what)
+        return self.next()
+
+    def expect_keyword(self, word: str) -> _Tok:
+        if not self.is_word(word):
+            raise self.expected(word)
+        return self.next()
+
+    # numbers
+    def number(self, what: str) -> float:
+        t = self.peek()
+        if t.kind != "num":
+            raise self.expected(f"a number ({what})")
+        self.next()
+        if _INT.match(t.text):
+            return float(_parse_int_text(t.text))
+        return float(t.text)
+
+    def float32(self, what: str) -> float:
+        t = self.peek()
+        v = self.number(what)
+        try:
+            return to_float32(v)
+        except OverflowError:
+            raise self.error(f"{t.text} is out of float32 range ({what})", t) from None
+
+    def int32(self, what: str) -> int:
+        t = self.peek()
+        if t.kind != "num" or not _INT.match(t.text):
+            raise self.expected(f"an integer ({what})")
+        self.next()
+        v = _parse_int_text(t.text)
+        if t.text.lstrip("+-").lower().startswith("0x") and 0 <= v <= 0xFFFFFFFF:
+            v = v - (1 << 32) if v > INT32_MAX else v
+        if not INT32_MIN <= v <= INT32_MAX:
+            raise self.error(f"integer {t.text} out of SFInt32 range ({what})", t)
+        return v
+
+    # field values
+    def sf_value(self, ftype: str, what: str, ndt: str | None = None) -> Any:
+        if ftype == "SFBool":
+            t = self.peek()
+            if t.kind == "word" and t.text in ("TRUE", "true"):
+                self.next()
+                return True
+            if t.kind == "word" and t.text in ("FALSE", "false"):
+                self.next()
+                return False
+            raise self.expected(f"TRUE or FALSE ({what})")
+        if ftype == "SFInt32":
+            return self.int32(what)
+        if ftype == "SFFloat":
+            return self.float32(what)
+        if ftype == "SFTime":
+            return self.number(what)
+        if ftype in nt.NCOMP:
+            n = nt.NCOMP[ftype]
+            return tuple(self.float32(f"{what}, {ftype} component {i + 1} of {n}") for i in range(n))
+        if ftype == "SFString":
+            t = self.peek()
+            if t.kind != "str":
+                raise self.expected(f"a string ({what})")
+            self.next()
+            return t.text
+        if ftype == "SFURL":
+            t = self.peek()
+            if t.kind == "num":
+                return ODUrl(self._od_id(t, t.text, what))
+            if t.kind != "str":
+                raise self.expected(f"a URL string or OD ID ({what})")
+            self.next()
+            if t.text[:3].lower() == "od:":
+                return ODUrl(self._od_id(t, t.text[3:], what, consumed=True))
+            return t.text
+        if ftype == "SFImage":
+            return self.sf_image(what)
+        if ftype == "SFNode":
+            return self.sf_node(ndt, what)
+        raise self.error(f"field type {ftype} is not supported ({what})")
+
+    def _od_id(self, tok: _Tok, text: str, what: str, consumed: bool = False) -> int:
+        if not consumed:
+            self.next()
+        if not re.fullmatch(r"\d+", text.strip()):
+            raise self.error(f"bad object descriptor ID {text!r} ({what})", tok)
+        v = int(text)
+        if v > 1023:
+            raise self.error(f"object descriptor ID {v} does not fit 10 bits ({what})", tok)
+        return v
+
+    def sf_image(self, what: str) -> SFImage:
+        t0 = self.peek()
+        w = self.int32(f"{what}, SFImage width")
+        h = self.int32(f"{what}, SFImage height")
+        c = self.int32(f"{what}, SFImage components")
+        if not (0 <= w < 4096 and 0 <= h < 4096 and 1 <= c <= 4):
+            raise self.error(f"bad SFImage size {w} x {h} x {c} (width, height < 4096, 1..4 "
+                             f"components) ({what})", t0)
+        if w * h > len(self.toks) - self.k:
+            raise self.error(f"SFImage {w} x {h} needs {w * h} pixels, the file has fewer "
+                             f"values left ({what})", t0)
+        out = bytearray()
+        limit = 1 << (8 * c)
+        for p in range(w * h):
+            t = self.peek()
+            if t.kind != "num" or not _INT.match(t.text):
+                raise self.expected(f"pixel {p + 1} of {w * h} ({what})")
+            self.next()
+            v = _parse_int_text(t.text)
+            if not 0 <= v < limit:
+                raise self.error(f"pixel value {t.text} does not fit {c} components ({what})", t)
+            out += v.to_bytes(c, "big")
+        return SFImage(w, h, c, bytes(out))
+
+    def mf_value(self, ftype: str, what: str, ndt: str | None = None) -> list:
+        sft = nt.sf_type(ftype)
+        if not self.is_punct("["):
+            if ftype == "MFNode":
+                node = self.sf_node(ndt, what)
+                return [] if node is None else [node]
+            return [self.sf_value(sft, what, ndt)]
+        self.next()
+        out = []
+        while not self.is_punct("]"):
+            if self.peek().kind == "eof":
+                raise self.expected(f"']' closing {what}")
+            i = len(out)
+            if ftype == "MFNode":
+                node = self.sf_node(ndt, f"{what}[{i}]", allow_null=False)
+                out.append(node)
+            else:
+                out.append(self.sf_value(sft, f"{what}[{i}]"))
+        self.next()
+        return out
+
+    def field_value(self, fd: nt.FieldDef, what: str) -> Any:
+        if fd.is_mf:
+            return self.mf_value(fd.type, what, fd.ndt)
+        return self.sf_value(fd.type, what, fd.ndt)
+
+    # nodes
+    def sf_node(self, ndt: str | None, what: str, allow_null: bool = True) -> Node | None:
+        t = self.peek()
+        if t.kind != "word":
+            raise self.expected(f"a node ({what})")
+        if t.text == "NULL":
+            if not allow_null:
+                raise self.error(f"NULL is not allowed in an MFNode list ({what})")
+            self.next()
+            return None
+        if t.text == "USE":
+            self.next()
+            nt_ = self.expect_word(f"a DEF name after USE ({what})")
+            node = self.defined.get(nt_.text)
+            if node is None:
+                raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
+                                 f"before", nt_)
+            if not _node_in_ndt(node.type, ndt):
+                raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
+                                 f"(expects {ndt})", nt_)
+            return node
+        return self.node(ndt, what)
+
+    def node(self, ndt: str | None, what: str) -> Node:
+        name_tok = None
+        if self.is_word("DEF"):
+            self.next()
+            name_tok = self.expect_word("a name after DEF")
+        t = self.expect_word(f"a node type ({what})")
+        if t.text in ("PROTO", "EXTERNPROTO"):
+            raise self.error("PROTO not supported", t)
+        if not nt.is_known_node(t.text):
+            raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
+                             f"{', '.join(sorted(nt.known_nodes()))}", t)
+        if not _node_in_ndt(t.text, ndt):
+            raise self.error(f"node {t.text} is not valid in {what} (expects {ndt})", t)
+        nd = nt.node_def(t.text)
+        node = Node(t.text)
+        if name_tok is not None:
+            name = name_tok.text
+            if name in self.scope:
+                raise self.error(f"name {name!r} is DEF'd twice", name_tok)
+            node.node_id = self.node_ids[name]
+            m = _AUTO_NODE.match(name)
+            node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise self.error(f"nodes nested deeper than {MAX_DEPTH}", t)
+        self.expect_punct("{", f"after node type {t.text}")
+        while True:
+            ft = self.peek()
+            if ft.kind == "punct" and ft.text == "}":
+                self.next()
+                break
+            if ft.kind != "word":
+                raise self.expected(f"a field name of {t.text} or '}}'")
+            if ft.text in ("ROUTE", "DEF") and (ft.text == "ROUTE" or self.is_word("ROUTE", 2)):
+                self.pending_routes.append(self.route_statement())
+                continue
+            if ft.text in ("PROTO", "EXTERNPROTO"):
+                raise self.error("PROTO not supported", ft)
+            self.next()
+            fd = _field_of(nd, ft.text)
+            if fd is None:
+                raise self.error(f"unknown field {ft.text!r} of node {t.text}; expected one of "
+                                 f"{', '.join(f.name for f in nd.fields)}", ft)
+            if fd.event in ("eventIn", "eventOut"):
+                raise self.error(f"{t.text}.{fd.name} is an {fd.event} and cannot have a value", ft)
+            if fd.name in node.fields:
+                raise self.error(f"field {fd.name} of {t.text} given twice", ft)
+            node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
+        self.depth -= 1
+        if name_tok is not None:
+            self.defined[name_tok.text] = node
+            self.scope.add(name_tok.text)
+        return node
+
+    # references
+    def node_ref(self, what: str) -> tuple[str, Node | None, int, _Tok]:
+        """A DEF name used by a command: (name, node or None, node ID, token)."""
+        t = self.expect_word(f"a node name ({what})")
+        node = self.defined.get(t.text)
+        if node is not None:
+            return t.text, node, node.node_id, t
+        m = _AUTO_NODE.match(t.text)
+        if m:                 # GPAC dump name of a node this text does not define
+            return t.text, None, int(m.group(1)) + 1, t
+        raise self.error(f"undefined node name {t.text!r}; expected a name DEF'd before", t)
+
+    def typed_ref(self, what: str) -> tuple[str, Node, _Tok]:
+        name, node, _, t = self.node_ref(what)
+        if node is None:
+            raise self.error(f"node {name!r} is not defined in this text, its type (needed for "
+                             f"{what}) is unknown", t)
+        return name, node, t
+
+    def field_ref(self, node: Node, name: str, what: str) -> nt.FieldDef:
+        self.expect_punct(".", f"after node name {name}")
+        ft = self.expect_word(f"a field name of {node.type}")
+        fd = _field_of(nt.node_def(node.type), ft.text)
+        if fd is None:
+            raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
+        return fd
+
+    def index(self) -> int:
+        self.expect_punct("[")
+        t = self.peek()
+        if t.kind == "word" and t.text in ("LAST", "END"):
+            self.next()
+            v = -1
+        else:
+            v = self.int32("index")
+            if v < -1:
+                raise self.error(f"bad index {v}", t)
+        self.expect_punct("]", "closing the index")
+        return v
+
+    def route_statement(self) -> Route:
+        rid = name = None
+        if self.is_word("DEF"):
+            self.next()
+            nt_ = self.expect_word("a route name")
+            name = nt_.text
+            rid = self.route_ids[name]
+            self.max_route_id = max(self.max_route_id, rid)
+            m = _AUTO_ROUTE.match(name)
+            if m and int(m.group(1)) + 1 == rid:
+                name = None
+        self.expect_keyword("ROUTE")
+        out_node, out_field = self.route_end("eventOut")
+        self.expect_keyword("TO")
+        in_node, in_field = self.route_end("eventIn")
+        return Route(out_node, out_field, in_node, in_field, rid, name)
+
+    def route_end(self, kind: str) -> tuple[int, str]:
+        name, node, t = self.typed_ref(f"route {kind}")
+        self.expect_punct(".", f"after node name {name}")
+        ft = self.expect_word(f"a field name of {node.type}")
+        nd = nt.node_def(node.type)
+        fname = ft.text
+        if not nd.has_field(fname):
+            base = fname
+            if kind == "eventIn" and fname.startswith("set_"):
+                base = fname[4:]
+            elif kind == "eventOut" and fname.endswith("_changed"):
+                base = fname[:-8]
+            if nd.has_field(base) and nd.field(base).event == "exposedField":
+                fname = base
+            else:
+                raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
+        fd = nd.field(fname)
+        ok = fd.out is not None if kind == "eventOut" else fd.in_ is not None
+        if not ok:
+            raise self.error(f"{node.type}.{fname} cannot be a route {kind}", ft)
+        return node.node_id, fname
+
+    def route_id_ref(self) -> int:
+        t = self.expect_word("a route name")
+        if t.text in self.route_ids:
+            return self.route_ids[t.text]
+        m = _AUTO_ROUTE.match(t.text)
+        if m:
+            return int(m.group(1)) + 1
+        raise self.error(f"undefined route name {t.text!r}", t)
+
+    # top level
+    def parse(self) -> BtDocument:
+        doc = BtDocument(BifsStream(BifsConfig()))
+        if self.is_word("InitialObjectDescriptor"):
+            self.next()
+            doc.iod = self.descriptor_body("InitialObjectDescriptor")
+        roots: list[Node] = []
+        top_routes: list[Route] = []
+        aus: list[AccessUnit] = []
+        first_root_tok = None
+        while True:
+            t = self.peek()
+            if t.kind == "eof":
+                break
+            if t.kind == "word" and t.text in ("AT", "RAP"):
+                aus.append(self.at_block())
+                continue
+            if t.kind == "word" and (t.text == "ROUTE" or (t.text == "DEF" and
+                                                            self.is_word("ROUTE", 2))):
+                top_routes.append(self.route_statement())
+                continue
+            if t.kind == "word" and t.text in ("PROTO", "EXTERNPROTO"):
+                raise self.error("PROTO not supported")
+            if t.kind == "word" and t.text in ("InitialObjectDescriptor", "ObjectDescriptor"):
+                raise self.error(f"{t.text} must come first")
+            if t.kind != "word":
+                raise self.expected("a node, ROUTE or AT block")
+            if aus:
+                raise self.error("the scene node must come before the AT blocks")
+            first_root_tok = first_root_tok or t
+            roots.append(self.node(None, "the scene"))
+        top_routes = self.pending_routes + top_routes
+        self.pending_routes = []
+        root = None
+        if roots:
+            root = roots[0]
+            top_ok = len(roots) == 1 and _node_in_ndt(root.type, "SFTopNode")
+            if not top_ok:
+                if not self.vrml:
+                    if len(roots) > 1:
+                        raise self.error("more than one top node (BT has one scene root)",
+                                         first_root_tok)
+                    raise self.error(f"node {root.type} cannot be the scene root (expects "
+                                     f"SFTopNode: Group, OrderedGroup, Layer2D, Layer3D)",
+                                     first_root_tok)
+                root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
+        stream = doc.stream
+        if root is not None or top_routes:
+            stream.access_units.append(AccessUnit(0, [SceneReplace(root, top_routes)], True))
+        stream.access_units.extend(aus)
+        doc.names = dict(self.node_ids)
+        doc.route_names = dict(self.route_ids)
+        max_id = max(self.node_ids.values(), default=0)
+        max_rid = max([self.max_route_id, *self.route_ids.values()])
+        need_bits = max(1, max_id.bit_length())
+        if doc.iod is not None:
+            doc.config = _config_from_iod(doc.iod, need_bits, max_rid.bit_length(), self)
+            ts = _find_key(doc.iod, "timeStampResolution")
+            if isinstance(ts, int) and not isinstance(ts, bool) and ts > 0:
+                stream.timescale = ts
+        if doc.config is not None:
+            stream.config = doc.config
+        else:       # MP4Box's defaults for a scene without BIFSConfig
+            stream.config = BifsConfig(node_id_bits=need_bits, route_id_bits=max_rid.bit_length())
+        return doc
+
+    def at_block(self) -> AccessUnit:
+        rap = False
+        if self.is_word("RAP"):
+            self.next()
+            rap = True
+        self.expect_keyword("AT")
+        t = self.peek()
+        if t.kind != "num" or not _INT.match(t.text):
+            raise self.expected("an integer time after AT")
+        self.next()
+        time = _parse_int_text(t.text)
+        if time < 0:
+            raise self.error("negative AT time", t)
+        if self.is_word("IN"):
+            raise self.error("AT ... IN <stream> (several streams) is not supported")
+        self.expect_punct("{", "opening the AT block")
+        cmds: list = []
+        while not self.is_punct("}"):
+            if self.peek().kind == "eof":
+                raise self.expected("'}' closing the AT block")
+            self.scope = set()
+            self.command(cmds)
+        self.next()
+        return AccessUnit(time, cmds, rap)
+
+    def command(self, cmds: list) -> None:
+        t = self.peek()
+        if t.kind != "word":
+            raise self.expected("a command (REPLACE, INSERT, APPEND, DELETE, ROUTE, ...)")
+        w = t.text
+        if w == "ROUTE" or (w == "DEF" and self.is_word("ROUTE", 2)):
+            r = self.route_statement()
+            if cmds and isinstance(cmds[-1], SceneReplace):
+                cmds[-1].routes.append(r)        # as MP4Box folds them (bifs.md 2.1)
+            else:
+                cmds.append(RouteInsert(r))
+            return
+        self.next()
+        if w == "REPLACE":
+            self.replace(cmds)
+        elif w in ("INSERT", "APPEND"):
+            self.insert(cmds, w == "APPEND")
+        elif w == "DELETE":
+            if self.is_word("ROUTE"):
+                self.next()
+                cmds.append(RouteDelete(self.route_id_ref()))
+            elif self.is_punct(".", 1):
+                name, node, _ = self.typed_ref("DELETE")
+                fd = self.field_ref(node, name, "DELETE")
+                self._need_mf(fd, node)
+                cmds.append(IndexedValueDelete(node.node_id, fd.name, self.index()))
+            else:
+                cmds.append(NodeDelete(self.node_ref("DELETE")[2]))
+        elif w == "XDELETE":
+            cmds.append(NodeDeleteEx(self.node_ref("XDELETE")[2]))
+        elif w == "GLOBALQP":
+            cmds.append(GlobalQuantizer(self.sf_node("SFWorldNode", "GLOBALQP")))
+        elif w == "MULTIPLEREPLACE":
+            name, node, _ = self.typed_ref("MULTIPLEREPLACE")
+            nd = nt.node_def(node.type)
+            self.expect_punct("{", "after the MULTIPLEREPLACE node name")
+            values: dict[str, Any] = {}
+            while not self.is_punct("}"):
+                ft = self.expect_word(f"a field name of {node.type} or '}}'")
+                fd = _field_of(nd, ft.text)
+                if fd is None or fd.def_ is None:
+                    raise self.error(f"unknown field {ft.text!r} of node {node.type}", ft)
+                values[fd.name] = self.field_value(fd, f"{node.type}.{fd.name}")
+            self.next()
+            cmds.append(MultipleReplace(node.node_id, values))
+        elif w == "MULTIPLEINDREPLACE":
+            name, node, _ = self.typed_ref("MULTIPLEINDREPLACE")
+            fd = self.field_ref(node, name, "MULTIPLEINDREPLACE")
+            self._need_mf(fd, node)
+            self.expect_punct("[", "opening the MULTIPLEINDREPLACE list")
+            vals: dict[int, Any] = {}
+            while not self.is_punct("]"):
+                if self.peek().kind == "eof":
+                    raise self.expected("']'")
+                pos = self.index()
+                vals[pos] = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
+            self.next()
+            cmds.append(MultipleIndexedReplace(node.node_id, fd.name, vals))
+        elif w in ("XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE"):
+            raise self.error(f"command {w} is not supported", t)
+        else:
+            raise self.error(f"unknown command {w!r}; expected REPLACE, INSERT, APPEND, DELETE, "
+                             f"XDELETE, GLOBALQP, MULTIPLEREPLACE, MULTIPLEINDREPLACE or ROUTE", t)
+        if self.pending_routes:             # ROUTEs written inside the command's node bodies
+            routes, self.pending_routes = self.pending_routes, []
+            if isinstance(cmds[-1], SceneReplace):
+                cmds[-1].routes.extend(routes)
+            else:
+                cmds.extend(RouteInsert(r) for r in routes)
+
+    def _need_mf(self, fd: nt.FieldDef, node: Node) -> None:
+        if not fd.is_mf:
+            raise self.error(f"{node.type}.{fd.name} is {fd.type}, an indexed command needs an "
+                             f"MF field")
+
+    def _indexed_value(self, fd: nt.FieldDef, what: str) -> Any:
+        if fd.type == "MFNode":
+            return self.sf_node(fd.ndt, what, allow_null=False)
+        return self.sf_value(fd.sftype, what)
+
+    def replace(self, cmds: list) -> None:
+        if self.is_word("SCENE"):
+            self.next()
+            self.expect_keyword("BY")
+            root = self.sf_node("SFTopNode", "REPLACE SCENE")
+            cmds.append(SceneReplace(root, []))
+            return
+        if self.is_word("ROUTE"):
+            self.next()
+            rid = self.route_id_ref()
+            self.expect_keyword("BY")
+            on, of = self.route_end("eventOut")
+            self.expect_keyword("TO")
+            inn, inf = self.route_end("eventIn")
+            cmds.append(RouteReplace(rid, on, of, inn, inf))
+            return
+        if not self.is_punct(".", 1):
+            _, _, nid, _ = self.node_ref("REPLACE")
+            self.expect_keyword("BY")
+            cmds.append(NodeReplace(nid, self.sf_node("SFWorldNode", "REPLACE")))
+            return
+        name, node, _ = self.typed_ref("REPLACE")
+        fd = self.field_ref(node, name, "REPLACE")
+        if self.is_punct("["):
+            self._need_mf(fd, node)
+            pos = self.index()
+            self.expect_keyword("BY")
+            val = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
+            cmds.append(IndexedValueReplace(node.node_id, fd.name, val, pos))
+            return
+        self.expect_keyword("BY")
+        cmds.append(FieldReplace(node.node_id, fd.name, self.field_value(fd, f"{node.type}."
+                                                                          f"{fd.name}")))
+
+    def insert(self, cmds: list, append: bool) -> None:
+        if not append and (self.is_word("ROUTE") or (self.is_word("DEF") and
+                                                      self.is_word("ROUTE", 2))):
+            self.next()
+            cmds.append(RouteInsert(self.route_statement()))
+            return
+        at = False
+        if append and self.is_word("TO"):
+            self.next()
+            at = True
+        elif not append and self.is_word("AT"):
+            self.next()
+            at = True
+        name, node, nid, t = self.node_ref("INSERT")
+        self.expect_punct(".", f"after node name {name}")
+        ft = self.expect_word("a field name")
+        pos = -1 if append else self.index()
+        if ft.text == "children" and (at or node is None or not nt.node_def(node.type).has_field(
+                "children")):
+            # NodeInsert into the target's child list.  GPAC's own dump can print this for a node
+            # without a "children" field (fba_body_dec.bt), so the field is not checked here.
+            ndt = None
+            if node is not None and nt.node_def(node.type).has_field("children"):
+                ndt = nt.node_def(node.type).field("children").ndt
+            cmds.append(NodeInsert(nid, self.sf_node(ndt, f"INSERT into {name}.children"), pos))
+            return
+        if node is None:
+            raise self.error(f"node {name!r} is not defined in this text", t)
+        fd = _field_of(nt.node_def(node.type), ft.text)
+        if fd is None:
+            raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
+        self._need_mf(fd, node)
+        val = self._indexed_value(fd, f"{node.type}.{fd.name}")
+        cmds.append(IndexedValueInsert(node.node_id, fd.name, val, pos))
+
+    # descriptors (IOD)
+    def descriptor_body(self, dtype: str) -> dict:
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise self.error("descriptors nested too deep")
+        self.expect_punct("{", f"after {dtype}")
+        out: dict[str, Any] = {"_type": dtype}
+        while not self.is_punct("}"):
+            kt = self.expect_word(f"a {dtype} field name or '}}'")
+            out[kt.text] = self.descriptor_value(kt.text)
+        self.next()
+        self.depth -= 1
+        return out
+
+    def descriptor_value(self, key: str) -> Any:
+        t = self.peek()
+        if t.kind == "num":
+            self.next()
+            return _parse_int_text(t.text) if _INT.match(t.text) else float(t.text)
+        if t.kind == "str":
+            self.next()
+            return t.text
+        if t.kind == "word" and t.text in ("TRUE", "true", "FALSE", "false"):
+            self.next()
+            return t.text in ("TRUE", "true")
+        if t.kind == "word" and self.is_punct("{", 1):
+            self.next()
+            return self.descriptor_body(t.text)
+        if t.kind == "punct" and t.text == "[":
+            self.next()
+            items = []
+            while not self.is_punct("]"):
+                if self.peek().kind == "eof":
+                    raise self.expected("']'")
+                items.append(self.descriptor_value(key))
+            self.next()
+            return items
+        if t.kind == "word":
+            self.next()
+            return t.text
+        raise self.expected(f"a value for {key}")
+
+
+def _parse_int_text(s: str) -> int:
+    neg = s.startswith("-")
+    body = s.lstrip("+-")
+    v = int(body, 16) if body[:2].lower() == "0x" else int(body)
+    return -v if neg else v
+
+
+def _field_of(nd: nt.NodeDef, name: str) -> nt.FieldDef | None:
+    return nd.field(name) if nd.has_field(name) else None
+
+
+def _find_key(obj: Any, key: str) -> Any:
+    if isinstance(obj, dict):
+        if key in obj:
+            return obj[key]
+        for v in obj.values():
+            r = _find_key(v, key)
+            if r is not None:
+                return r
+    elif isinstance(obj, list):
+        for v in obj:
+            r = _find_key(v, key)
+            if r is not None:
+                return r
+    return None
+
+
+def _scene_es(iod: dict) -> dict | None:
+    for es in iod.get("esDescr", []) or []:
+        if isinstance(es, dict):
+            dc = es.get("decConfigDescr")
+            if isinstance(dc, dict) and dc.get("streamType", 3) == 3:
+                return es
+    return None
+
+
+def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
+                     p: _Parser) -> BifsConfig | None:
+    es = _scene_es(iod)
+    dc = es.get("decConfigDescr", {}) if es else {}
+    dsi = dc.get("decSpecificInfo") if isinstance(dc, dict) else None
+    if not isinstance(dsi, dict):
+        return None         # e.g. a wrapper whose config comes from a muxInfo file
+    oti = dc.get("objectTypeIndication", 1) if isinstance(dc, dict) else 1
+    version = 2 if oti == 2 or dsi.get("_type") == "BIFSv2Config" else 1
+
+    def get(key: str, default: Any, kind: type) -> Any:
+        v = dsi.get(key, default)
+        if kind is bool and isinstance(v, int) and not isinstance(v, bool) and v in (0, 1):
+            v = bool(v)
+        if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
+            raise p.error(f"BIFSConfig {key}: expected {kind.__name__}, found {v!r}",
+                          p.toks[0])
+        return v
+
+    cfg = BifsConfig(
+        version=version,
+        node_id_bits=max(get("nodeIDbits", 0, int), need_bits),
+        route_id_bits=route_bits,
+        proto_id_bits=0,
+        use_3d_mesh_coding=get("use3DMeshCoding", False, bool),
+        use_predictive_mf_field=get("usePredictiveMFField", False, bool),
+        is_command_stream=get("isCommandStream", True, bool),
+        pixel_metric=get("pixelMetric", True, bool),
+        pixel_width=get("pixelWidth", 0, int),
+        pixel_height=get("pixelHeight", 0, int),
+    )
+    if not 0 <= cfg.node_id_bits <= 31:
+        raise p.error(f"nodeIDbits {cfg.node_id_bits} does not fit 5 bits", p.toks[0])
+    return cfg
+
+
+def read_bt(text: str, source: str = "<bt>") -> BtDocument:
+    """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    p = _Parser(text, source)
+    p.vrml = text.lstrip().startswith("#VRML")
+    try:
+        doc = p.parse()
+    except RecursionError:          # defensive: depth is limited above
+        raise ParseError("input nested too deep", source=source) from None
+    doc.vrml = p.vrml
+    return doc
+
+
+# --- writer ----------------------------------------------------------------------------------
+
+class _Writer:
+    def __init__(self, id_names: dict[int, str]):
+        self.lines: list[str] = []
+        self.id_names = dict(id_names)      # node ID -> name to print (current)
+        self.written: set[int] = set()      # id() of nodes already written since SceneReplace
+        self.def_order: list[tuple[str, int]] = []
+        self.route_names: dict[int, str] = {}
+
+    def route_name(self, route_id: int) -> str:
+        return self.route_names.get(route_id) or f"R{route_id - 1}"
+
+    def name_of(self, node_id: int) -> str:
+        return self.id_names.get(node_id) or auto_name(node_id)
+
+    def node_text(self, node: Node | None, indent: int, prefix: str) -> None:
+        pad = " " * indent
+        if node is None:
+            self.lines.append(f"{pad}{prefix}NULL")
+            return
+        if node.node_id is not None and id(node) in self.written:
+            self.lines.append(f"{pad}{prefix}USE {self.name_of(node.node_id)}")
+            return
+        head = node.type
+        if node.node_id is not None:
+            name = node.name or self.id_names.get(node.node_id) or auto_name(node.node_id)
+            if node.name:
+                self.id_names[node.node_id] = node.name
+            self.written.add(id(node))
+            self.def_order.append((name, node.node_id))
+            head = f"DEF {name} {node.type}"
+        if not nt.is_known_node(node.type):
+            raise EncodeError(f"unknown node type {node.type!r}")
+        nd = nt.node_def(node.type)
+        if not node.fields:
+            self.lines.append(f"{pad}{prefix}{head} {{}}")
+            return
+        self.lines.append(f"{pad}{prefix}{head} {{")
+        for fname, value in node.fields.items():
+            if not nd.has_field(fname):
+                raise EncodeError(f"node {node.type} has no field {fname!r}")
+            self.field_text(nd.field(fname), value, indent + 1, f"{fname} ")
+        self.lines.append(f"{pad}}}")
+
+    def field_text(self, fd: nt.FieldDef, value: Any, indent: int, prefix: str) -> None:
+        pad = " " * indent
+        if fd.type == "SFNode":
+            self.node_text(value, indent, prefix)
+        elif fd.type == "MFNode":
+            if not value:
+                self.lines.append(f"{pad}{prefix}[]")
+                return
+            self.lines.append(f"{pad}{prefix}[")
+            for n in value:
+                self.node_text(n, indent + 1, "")
+            self.lines.append(f"{pad}]")
+        elif fd.is_mf:
+            self.lines.append(f"{pad}{prefix}{mf_text(fd.sftype, value)}")
+        else:
+            self.lines.append(f"{pad}{prefix}{sf_text(fd.type, value)}")
+
+    def route_text(self, r: Route, indent: int, keyword: str = "ROUTE") -> str:
+        pad = " " * indent
+        d = ""
+        if r.route_id is not None:
+            if r.name:
+                self.route_names[r.route_id] = r.name
+            d = f"DEF {self.route_name(r.route_id)} "
+        return (f"{pad}{keyword.replace('ROUTE', d + 'ROUTE')} {self.name_of(r.out_node)}."
+                f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
+
+    def value_for(self, node_id: int, fname: str, value: Any, indent: int, prefix: str,
+                  types: dict[int, str], indexed: bool = False) -> None:
+        ntype = types.get(node_id)
+        if ntype is None:
+            raise EncodeError(f"command on node ID {node_id}, which the scene never defines")
+        nd = nt.node_def(ntype)
+        if not nd.has_field(fname):
+            raise EncodeError(f"node {ntype} has no field {fname!r}")
+        fd = nd.field(fname)
+        if indexed:
+            fd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
+                             fd.dyn, fd.ndt, fd.default_text, fd.quant)
+        self.field_text(fd, value, indent, prefix)
+
+
+def sf_text(ftype: str, v: Any) -> str:
+    """One SF value as BT text."""
+    if ftype == "SFBool":
+        return "TRUE" if v else "FALSE"
+    if ftype == "SFInt32":
+        return str(int(v))
+    if ftype == "SFFloat":
+        return format_float32(v)
+    if ftype == "SFTime":
+        return repr(float(v))
+    if ftype in nt.NCOMP:
+        return " ".join(format_float32(x) for x in v)
+    if ftype == "SFString":
+        return _quote(v)
+    if ftype == "SFURL":
+        if isinstance(v, ODUrl):
+            return str(v.od_id)
+        return _quote(v)
+    if ftype == "SFImage":
+        parts = [str(v.width), str(v.height), str(v.components)]
+        c = v.components
+        for i in range(v.width * v.height):
+            parts.append("0x" + v.pixels[i * c:(i + 1) * c].hex().upper())
+        return " ".join(parts)
+    raise EncodeError(f"cannot write a {ftype} value")
+
+
+def mf_text(sftype: str, values: Iterable) -> str:
+    sep = ", " if sftype in nt.NCOMP and nt.NCOMP[sftype] > 1 or sftype == "SFImage" else " "
+    return "[" + sep.join(sf_text(sftype, v) for v in values) + "]"
+
+
+def _quote(s: str) -> str:
+    return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _iod_text(obj: Any, indent: int, lines: list[str], prefix: str) -> None:
+    pad = " " * indent
+    if isinstance(obj, dict):
+        lines.append(f"{pad}{prefix}{obj.get('_type', 'Descriptor')} {{")
+        for k, v in obj.items():
+            if k != "_type":
+                _iod_text(v, indent + 1, lines, f"{k} ")
+        lines.append(f"{pad}}}")
+    elif isinstance(obj, list):
+        lines.append(f"{pad}{prefix}[")
+        for v in obj:
+            _iod_text(v, indent + 1, lines, "")
+        lines.append(f"{pad}]")
+    elif isinstance(obj, bool):
+        lines.append(f"{pad}{prefix}{'true' if obj else 'false'}")
+    elif isinstance(obj, str):
+        lines.append(f"{pad}{prefix}{_quote(obj)}")
+    else:
+        lines.append(f"{pad}{prefix}{obj}")
+
+
+def config_iod(config: BifsConfig, iod: dict | None = None) -> dict:
+    """An InitialObjectDescriptor block (as :attr:`BtDocument.iod` holds it) carrying ``config``;
+    other entries of ``iod`` are kept, the BIFSConfig is replaced."""
+    dsi: dict[str, Any] = {"_type": "BIFSv2Config" if config.version == 2 else "BIFSConfig"}
+    if config.version == 2:
+        dsi["use3DMeshCoding"] = config.use_3d_mesh_coding
+        dsi["usePredictiveMFField"] = config.use_predictive_mf_field
+    dsi["nodeIDbits"] = config.node_id_bits
+    if config.route_id_bits:
+        dsi["routeIDbits"] = config.route_id_bits
+    dsi["isCommandStream"] = config.is_command_stream
+    dsi["pixelMetric"] = config.pixel_metric
+    if config.pixel_width or config.pixel_height:
+        dsi["pixelWidth"] = config.pixel_width
+        dsi["pixelHeight"] = config.pixel_height
+    if iod is None:
+        iod = {"_type": "InitialObjectDescriptor", "objectDescriptorID": 1,
+               "audioProfileLevelIndication": 255, "visualProfileLevelIndication": 254,
+               "sceneProfileLevelIndication": 254, "graphicsProfileLevelIndication": 254,
+               "ODProfileLevelIndication": 255,
+               "esDescr": [{"_type": "ES_Descriptor", "ES_ID": 1,
+                            "decConfigDescr": {"_type": "DecoderConfigDescriptor",
+                                               "streamType": 3}}]}
+    import copy
+    iod = copy.deepcopy(iod)
+    es = _scene_es(iod)
+    if es is None:
+        es = {"_type": "ES_Descriptor", "ES_ID": 1,
+              "decConfigDescr": {"_type": "DecoderConfigDescriptor", "streamType": 3}}
+        iod.setdefault("esDescr", []).append(es)
+    dc = {"_type": "DecoderConfigDescriptor", "objectTypeIndication": config.version}
+    dc.update((k, v) for k, v in es["decConfigDescr"].items()
+              if k not in ("_type", "objectTypeIndication", "decSpecificInfo"))
+    dc["decSpecificInfo"] = dsi
+    es["decConfigDescr"] = dc
+    return iod
+
+
+def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | None = None,
+             names: dict[str, int] | None = None, iod: dict | None = None) -> str:
+    """The stream as BT text in MP4Box's dump style (see the module docstring).
+
+    ``config`` (default: the document's config, none for a bare stream) adds an
+    InitialObjectDescriptor/BIFSConfig header; ``names`` (DEF name -> ID) names DEF'd nodes that
+    have no ``name`` of their own (default: the document's names, else ``N<id-1>``)."""
+    if isinstance(doc_or_stream, BtDocument):
+        stream = doc_or_stream.stream
+        config = config if config is not None else doc_or_stream.config
+        names = names if names is not None else doc_or_stream.names
+        iod = iod if iod is not None else doc_or_stream.iod
+    else:
+        stream = doc_or_stream
+    id_names: dict[int, str] = {}
+    for n, i in (names or {}).items():
+        m = _AUTO_NODE.match(n)
+        if not (m and int(m.group(1)) + 1 == i):
+            id_names.setdefault(i, n)
+    w = _Writer(id_names)
+    body: list[str] = []
+    types: dict[int, str] = {}
+
+    def collect(node: Node | None, seen: set) -> None:
+        if node is None or id(node) in seen:
+            return
+        seen.add(id(node))
+        if node.node_id is not None:
+            types[node.node_id] = node.type
+        for v in node.fields.values():
+            if isinstance(v, Node):
+                collect(v, seen)
+            elif isinstance(v, list):
+                for x in v:
+                    if isinstance(x, Node):
+                        collect(x, seen)
+
+    aus = stream.access_units
+    start = 0
+    if (aus and aus[0].time == 0 and aus[0].is_rap and len(aus[0].commands) == 1
+            and isinstance(aus[0].commands[0], SceneReplace)
+            and aus[0].commands[0].root is not None):
+        sr = aus[0].commands[0]
+        collect(sr.root, set())
+        w.lines = body
+        w.node_text(sr.root, 0, "")
+        for r in sr.routes:
+            body.append(w.route_text(r, 0))
+        start = 1
+    for au in aus[start:]:
+        if body:
+            body.append("")
+        body.append(f"{'RAP ' if au.is_rap else ''}AT {au.time} {{")
+        for c in au.commands:
+            _command_text(w, c, types, collect, body)
+        body.append("}")
+    out: list[str] = []
+    if config is not None:
+        _iod_text(config_iod(config, iod), 0, out, "")
+        out.append("")
+    # IDs text order would not reproduce: fix them with the pragma comment
+    expect: dict[str, int] = {}
+    nxt = 1
+    taken = {int(n[1:]) + 1 for n, _ in w.def_order if _AUTO_NODE.match(n)}
+    mismatch = []
+    for n, i in w.def_order:
+        if n in expect:
+            continue
+        m = _AUTO_NODE.match(n)
+        if m:
+            expect[n] = int(m.group(1)) + 1
+        else:
+            while nxt in taken:
+                nxt += 1
+            expect[n] = nxt
+            taken.add(nxt)
+        if expect[n] != i:
+            mismatch.append((n, i))
+    if mismatch:
+        fixed = {}
+        for n, i in w.def_order:
+            fixed.setdefault(n, i)
+        out.append("# fbacodec:ids " + " ".join(f"{n}={i}" for n, i in fixed.items()))
+    out.extend(body)
+    return "\n".join(out) + "\n"
+
+
+def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]) -> None:
+    lines_before = w.lines
+    w.lines = body
+    try:
+        if isinstance(c, SceneReplace):
+            w.written = set()
+            collect(c.root, set())
+            w.node_text(c.root, 1, "REPLACE SCENE BY ")
+            for r in c.routes:
+                body.append(w.route_text(r, 1))
+        elif isinstance(c, NodeInsert):
+            collect(c.node, set())
+            tgt = w.name_of(c.target)
+            if c.position == -1:
+                w.node_text(c.node, 1, f"APPEND TO {tgt}.children ")
+            else:
+                w.node_text(c.node, 1, f"INSERT AT {tgt}.children[{c.position}] ")
+        elif isinstance(c, NodeDelete):
+            body.append(f" DELETE {w.name_of(c.node)}")
+        elif isinstance(c, NodeDeleteEx):
+            body.append(f" XDELETE {w.name_of(c.node)}")
+        elif isinstance(c, NodeReplace):
+            collect(c.new, set())
+            w.node_text(c.new, 1, f"REPLACE {w.name_of(c.node)} BY ")
+        elif isinstance(c, FieldReplace):
+            _collect_value(c.value, collect)
+            w.value_for(c.node, c.field, c.value, 1, f"REPLACE {w.name_of(c.node)}.{c.field} BY ",
+                        types)
+        elif isinstance(c, IndexedValueInsert):
+            _collect_value(c.value, collect)
+            tgt = f"{w.name_of(c.node)}.{c.field}"
+            pre = f"APPEND TO {tgt} " if c.position == -1 else f"INSERT {tgt}[{c.position}] "
+            w.value_for(c.node, c.field, c.value, 1, pre, types, indexed=True)
+        elif isinstance(c, IndexedValueReplace):
+            _collect_value(c.value, collect)
+            w.value_for(c.node, c.field, c.value, 1,
+                        f"REPLACE {w.name_of(c.node)}.{c.field}[{c.position}] BY ", types,
+                        indexed=True)
+        elif isinstance(c, IndexedValueDelete):
+            body.append(f" DELETE {w.name_of(c.node)}.{c.field}[{c.position}]")
+        elif isinstance(c, RouteInsert):
+            body.append(w.route_text(c.route, 1, "INSERT ROUTE"))
+        elif isinstance(c, RouteDelete):
+            body.append(f" DELETE ROUTE {w.route_name(c.route_id)}")
+        elif isinstance(c, RouteReplace):
+            body.append(f" REPLACE ROUTE {w.route_name(c.route_id)} BY {w.name_of(c.out_node)}."
+                        f"{c.out_field} TO {w.name_of(c.in_node)}.{c.in_field}")
+        elif isinstance(c, MultipleReplace):
+            ntype = types.get(c.node)
+            if ntype is None:
+                raise EncodeError(f"command on node ID {c.node}, which the scene never defines")
+            body.append(f" MULTIPLEREPLACE {w.name_of(c.node)} {{")
+            nd = nt.node_def(ntype)
+            for f, v in c.values.items():
+                _collect_value(v, collect)
+                if not nd.has_field(f):
+                    raise EncodeError(f"node {ntype} has no field {f!r}")
+                w.field_text(nd.field(f), v, 2, f"{f} ")
+            body.append(" }")
+        elif isinstance(c, MultipleIndexedReplace):
+            body.append(f" MULTIPLEINDREPLACE {w.name_of(c.node)}.{c.field} [")
+            for pos, v in c.values.items():
+                _collect_value(v, collect)
+                w.value_for(c.node, c.field, v, 2, f"[{pos}] ", types, indexed=True)
+            body.append(" ]")
+        elif isinstance(c, GlobalQuantizer):
+            collect(c.node, set())
+            w.node_text(c.node, 1, "GLOBALQP ")
+        else:
+            raise EncodeError(f"unknown command {type(c).__name__}")
+    finally:
+        w.lines = lines_before
+
+
+def _collect_value(v: Any, collect) -> None:
+    if isinstance(v, Node):
+        collect(v, set())
+    elif isinstance(v, list):
+        for x in v:
+            if isinstance(x, Node):
+                collect(x, set())

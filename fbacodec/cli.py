@@ -267,14 +267,6 @@ def _merge_animations(parts: list[tuple[Input, object]]):
             else:
                 body, body_src = track, inp.name
         info.update(getattr(anim, "info", {}) or {})
-    if face is not None and body is not None:
-        if face.nframes != body.nframes or (face.frame_numbers != body.frame_numbers).any():
-            raise CliError(f"face ({face_src}: {face.nframes} frames) and body ({body_src}: "
-                           f"{body.nframes} frames) must have the same frame numbers to share "
-                           f"one stream")
-        if face.frame_rate != body.frame_rate:
-            raise CliError(f"face ({face_src}: {face.frame_rate:g} fps) and body ({body_src}: "
-                           f"{body.frame_rate:g} fps) must have the same frame rate")
     info["sources"] = [inp.name for inp, _ in parts]
     return Animation(face=face, body=body, info=info)
 
@@ -284,14 +276,11 @@ def _encoder_options(**kw):
     return FbaEncoderOptions(**kw)
 
 
-def _summary_line(nbytes: int, anim, report: dict) -> str:
-    frames = (anim.face or anim.body).nframes if (anim.face or anim.body) else 0
-    rate = anim.frame_rate or 25.0
-    seconds = frames / rate if rate else 0.0
-    kbps = 8 * nbytes / seconds / 1000 if seconds else 0.0
-    text = f"{nbytes} bytes, {frames} frames, {8 * nbytes / max(frames, 1):.1f} bits/frame, " \
-           f"{kbps:.3f} kbit/s"
-    return text
+def _summary_line(report: dict) -> str:
+    return (f"{report.get('bytes')} bytes, {report.get('frames')} frames "
+            f"({report.get('intra_planes')} intra planes, {report.get('skipped_frames')} "
+            f"skipped), {report.get('bits_per_frame', 0):.1f} bits/frame, "
+            f"{report.get('kbps', 0):.3f} kbit/s")
 
 
 def _jsonable(v):
@@ -426,20 +415,21 @@ def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, r
                                 plane_start_codes=plane_start_codes)
         enc = encode_fba(anim, opts)
         _write_outputs([(output, enc.data)])
-        report = dict(_jsonable(getattr(enc, "report", {}) or {}))
-        summary = _summary_line(len(enc.data), anim, report)
+        report = dict(_jsonable(enc.report or {}))
+        report.setdefault("bytes", len(enc.data))
+        summary = _summary_line(report)
         if as_json:
-            report.setdefault("bytes", len(enc.data))
             report["output"] = output
             click.echo(json.dumps(report, indent=2))
-        if kbps is not None and not as_json:
-            got = report.get("kbps_achieved", report.get("kbps"))
-            got_text = f"{got:.3f} kbit/s" if isinstance(got, (int, float)) else summary
-            q = {k: v for k, v in report.items() if "quant" in k}
-            click.echo(f"fbacodec: target {kbps:g} kbit/s, got {got_text}"
-                       + (f" ({', '.join(f'{k} {v}' for k, v in q.items())})" if q else ""),
+        elif kbps is not None:
+            quants = report.get("quantisers") or []
+            qtext = ", ".join(f"frame {f}: " + "/".join(
+                f"{n} {q}" for n, q in (("fap_quant", fq), ("bap_quant", bq)) if q is not None)
+                for f, fq, bq in quants[:8]) + (", ..." if len(quants) > 8 else "")
+            click.echo(f"fbacodec: target {kbps:g} kbit/s, got {report.get('kbps', 0):.3f} "
+                       f"kbit/s ({'met' if report.get('kbps_met') else 'NOT met'}; {qtext})",
                        err=True)
-        elif verbose:
+        if verbose:
             click.echo(f"fbacodec: wrote {output}: {summary}", err=True)
 
 
@@ -634,14 +624,16 @@ def demo(output_dir, seconds, fps, plot):
         from .formats.bapfile import write_bap
         from .formats.fapfile import write_fap
         from .formats.framesjson import write_frames_json
+        from .tools.fba_check import check_reconstruction
         from .tools.fba_stats import format_stats, stats_from_decoded
         anim = demo_animation(seconds=seconds, fps=fps)
         opts = _encoder_options()
         enc = encode_fba(anim, opts)
         dec = decode_fba(enc.data)
-        problem = check_reconstruction(anim, dec.animation, opts)
-        if problem:
-            raise CliError(f"demo round trip failed: {problem}")
+        check = check_reconstruction(anim, dec.animation, fap_quant=opts.fap_quant,
+                                     bap_quant=opts.bap_quant, bap_step_table=opts.bap_step_table)
+        if not check.ok:
+            raise CliError(f"demo round trip failed: {check.problem}")
         st = stats_from_decoded(dec, len(enc.data))
         files = [("demo-source.json", write_frames_json(anim)), ("demo.fba", enc.data),
                  ("demo-decoded.json", write_frames_json(dec.animation))]
@@ -656,39 +648,12 @@ def demo(output_dir, seconds, fps, plot):
         _write_outputs([(str(out / n), c) for n, c in files])
         click.echo(format_stats(st, str(out / "demo.fba")), nl=False)
         click.echo("")
-        click.echo(f"round trip: {st['frames']} frames decoded, every value within half a "
-                   f"quantiser step of the source (fap_quant {opts.fap_quant}, "
-                   f"bap_quant {opts.bap_quant})")
+        click.echo(f"round trip: {st['frames']} frames decoded; all {check.values_checked} "
+                   f"values equal the quantiser reconstruction of the source (fap_quant "
+                   f"{opts.fap_quant}, bap_quant {opts.bap_quant}; largest error "
+                   f"{check.max_error['face']} FAPU / {check.max_error['body']} x 1e-5 rad, "
+                   f"within half a step)")
         click.echo(f"files in {out}/: " + ", ".join(n for n, _ in files))
-
-
-def check_reconstruction(source, decoded, opts) -> str | None:
-    """None if ``decoded`` carries the frames and masks of ``source`` and every masked value lies
-    within half a quantiser step of it; else a description of the first difference."""
-    from .fba.quant import bap_steps, fap_steps
-    import numpy as np
-    for attr in ("face", "body"):
-        s, d = getattr(source, attr), getattr(decoded, attr)
-        if (s is None) != (d is None):
-            return f"{attr} track {'lost' if d is None else 'appeared'}"
-        if s is None:
-            continue
-        if s.nframes != d.nframes:
-            return f"{attr}: {s.nframes} frames in, {d.nframes} out"
-        if not np.array_equal(s.mask, d.mask):
-            f = int(np.nonzero((s.mask != d.mask).any(axis=1))[0][0])
-            return f"{attr}: mask of frame {f} differs"
-        steps = np.array(fap_steps(opts.fap_quant) if attr == "face"
-                         else bap_steps(opts.bap_quant, opts.bap_step_table), dtype=np.int64)
-        err = np.abs(s.values - d.values) * 2
-        bad = (err > steps[None, :]) & s.mask
-        if attr == "face":
-            bad[:, :2] = False       # FAP 1/2 live in viseme/expression, checked below
-        if bad.any():
-            f, k = (int(x) for x in np.argwhere(bad)[0])
-            return (f"{attr}: frame {f} parameter {k + 1}: {int(d.values[f, k])} decoded, "
-                    f"{int(s.values[f, k])} in the source, step {int(steps[k])}")
-    return None
 
 
 def main(argv=None) -> None:

@@ -119,7 +119,12 @@ def stats_from_decoded(decoded, file_bytes: int) -> dict:
     """The statistics of an already decoded stream (an ``FbaDecoded``) of ``file_bytes`` bytes."""
     total_bits = 8 * file_bytes
     planes = list(decoded.planes)
-    container = int(decoded.container_bits)
+    cb = decoded.container_bits
+    # the decoder reports the container as {part: bits} (object start code, plane start codes,
+    # final stuffing, end code, padding); an int is accepted too
+    container_parts = {k: int(v) for k, v in cb.items()} if isinstance(cb, dict) else {
+        "container": int(cb)}
+    container = sum(container_parts.values())
 
     by_group: dict[str, int] = defaultdict(int)
     by_group_intra: dict[str, int] = defaultdict(int)
@@ -212,6 +217,7 @@ def stats_from_decoded(decoded, file_bytes: int) -> dict:
         "by_plane_type": by_plane_type,
         "by_stream": by_stream,
         "by_group": dict(sorted(by_group.items(), key=lambda kv: _part_order(kv[0]))),
+        "container": container_parts,
         "groups": groups,
         "planes": plane_rows,
     }

@@ -215,19 +215,25 @@ def _fit(flags: list[int], n: int, line: Line, source: str, why: str) -> list[in
 
 
 def normalise_masks(pairs: list[tuple[Line, Line]], *, columns: int, known: dict[int, str | None],
-                    source: str, warn: Warnings, kind: str) -> list[list[int]]:
+                    source: str, warn: Warnings, kind: str,
+                    foreign: tuple[range, str] | None = None) -> list[list[int]]:
     """Mask flags of every frame, ``columns`` wide.
 
     ``known`` maps tolerated mask lengths to None (silent) or to a warning text (a known dialect
     whose extra entries are dropped, e.g. Greta's 69th FAP flag).  Lines of another length than
     the file's usual one are cut or zero-padded to it (one warning for all of them); a usual
-    length not in ``known`` is cut or padded to ``columns`` with a warning.
+    length not in ``known`` is cut or padded to ``columns`` with a warning, unless it lies in
+    ``foreign`` = (lengths, other kind): then the file is the other kind and that is an error.
     """
     raw = [_flags(m, source) for m, _ in pairs]
     if not raw:
         return []
     counts = Counter(len(f) for f in raw)
     usual = max(counts, key=lambda n: (counts[n], n in known))
+    if foreign is not None and usual in foreign[0]:
+        first = next(m for f, (m, _) in zip(raw, pairs) if len(f) == usual)
+        raise ParseError(f"mask lines have {usual} entries: this looks like a {foreign[1]} file, "
+                         f"not a {kind} file", source=source, line=first.number, column=1)
     odd = [(m.number, len(f)) for f, (m, _) in zip(raw, pairs) if len(f) != usual]
     if odd:
         detail = ", ".join(f"line {ln}: {k}" for ln, k in odd[:5]) + (", ..." if len(odd) > 5 else "")

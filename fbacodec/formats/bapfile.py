@@ -61,6 +61,7 @@ def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
                  f" read by its mask length")
     pairs = frame_pairs(lines, eof_line, source)
     masks = normalise_masks(pairs, columns=NUM_BAPS, source=source, warn=warn, kind="BAP",
+                            foreign=(range(60, 80), "FAP"),
                             known={186: None, 295: None, 296: None})
     n = len(pairs)
     frame_numbers = np.zeros(n, np.int64)

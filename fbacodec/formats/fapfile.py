@@ -83,6 +83,7 @@ def parse_fap(text: str, source: str = "<fap>") -> FapTrack:
                  f"read as 2.1")
     pairs = frame_pairs(lines, eof_line, source)
     masks = normalise_masks(pairs, columns=NUM_FAPS, source=source, warn=warn, kind="FAP",
+                            foreign=(range(150, 400), "BAP"),
                             known={68: None,
                                    69: "the 69th (Greta's unused slot) was dropped"})
     n = len(pairs)

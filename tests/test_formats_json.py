@@ -246,3 +246,23 @@ def test_rebase_frames_copies():
     assert list(r.frame_numbers) == [0, 5, 28] and list(b.frame_numbers) == [3, 8, 31]
     r.mask[0, 0] = True
     assert not b.mask[0, 0]
+
+
+# ---------------------------------------------------------------- robustness
+
+@settings(max_examples=150, deadline=None)
+@given(st.text(alphabet='{}[]":,0123456789.-e \nabcfrmatspvio_', max_size=120))
+def test_garbage_json_gives_only_parse_errors(text):
+    try:
+        parse_frames_json(text)
+    except ParseError:
+        pass
+
+
+def test_huge_json_integer():
+    with pytest.raises(ParseError):
+        parse_frames_json(doc(face={"frames": [{"faps": {"open_jaw": 10 ** 60}}]}))
+    with pytest.raises(ParseError):
+        parse_frames_json('{"format": "fbacodec-frames", "version": ' + "9" * 5000 + "}")
+    with pytest.raises(ParseError):
+        parse_frames_json("[" * 100000 + "]" * 100000)

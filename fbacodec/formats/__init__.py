@@ -51,7 +51,7 @@ def sniff_kind(text: str, filename: str | None = None) -> str:
     if stripped.startswith("{"):
         try:
             doc = json.loads(stripped)
-        except (json.JSONDecodeError, RecursionError):
+        except (ValueError, RecursionError):      # JSONDecodeError is a ValueError
             doc = None
         fmt = doc.get("format") if isinstance(doc, dict) else None
         if fmt == FORMAT_NAME or doc is None:

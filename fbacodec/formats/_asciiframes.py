@@ -110,6 +110,9 @@ def parse_int(tok: str, line: Line, i: int, source: str, what: str, warn: Warnin
     """Token ``i`` of ``line`` as an integer.  Fractions are rounded (and recorded in ``warn``) when
     ``warn`` is given, else they are an error."""
     col = line.columns[i]
+    if len(tok) > 40:          # also keeps int() clear of Python's digit limit for huge tokens
+        raise ParseError(f"{what}: expected an integer, found a {len(tok)}-character token",
+                         source=source, line=line.number, column=col)
     if _INT.match(tok):
         v = int(tok)
     elif _FLOAT.match(tok) and warn is not None:
@@ -163,7 +166,7 @@ def parse_header(lines: list[Line], eof_line: int, source: str, kind: str, examp
     if not _FLOAT.match(fps_tok) or not (0 < float(fps_tok) < 1e6):
         raise ParseError(f"header: expected a positive frame rate before the frame count, found "
                          f"{fps_tok!r}", source=source, line=h.number, column=h.columns[-2])
-    if not _INT.match(count_tok) or int(count_tok) < 0:
+    if not _INT.match(count_tok) or len(count_tok) > 18 or int(count_tok) < 0:
         raise ParseError(f"header: expected the number of frames (a non-negative integer) at the "
                          f"end, found {count_tok!r}", source=source, line=h.number,
                          column=h.columns[-1])

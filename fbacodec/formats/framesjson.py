@@ -201,6 +201,8 @@ def parse_frames_json(text: str, source: str = "<json>") -> Animation:
     except json.JSONDecodeError as e:
         raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
                          column=e.colno) from None
+    except ValueError as e:     # e.g. an integer beyond Python's digit limit
+        raise ParseError(f"not valid JSON: {e}", source=source) from None
     except RecursionError:
         raise ParseError("JSON nested too deeply", source=source) from None
     ctx = _Ctx(source)

@@ -255,3 +255,16 @@ def test_round_trip_property(data):
     back, msgs = read_recording(parse_bap, write_bap(track, dialect))
     assert msgs == []
     assert back.equals(track) and back.frame_rate == track.frame_rate and back.name == track.name
+
+
+def test_writers_refuse_frame_numbers_the_reader_would_reject():
+    from fbacodec.animation import FapTrack
+    from fbacodec.formats.fapfile import write_fap
+    b = BapTrack.empty(3, 25.0)
+    b.frame_numbers[:] = [0, 5, 5]
+    with pytest.raises(EncodeError, match="frame 2 has frame number 5 after 5"):
+        write_bap(b)
+    f = FapTrack.empty(2, 25.0)
+    f.frame_numbers[:] = [-1, 0]
+    with pytest.raises(EncodeError, match=r"\.fap file: frame 0 has frame number -1"):
+        write_fap(f, "greta")

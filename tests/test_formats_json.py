@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from fbacodec.animation import Animation, BapTrack, FapTrack
 from fbacodec.errors import EncodeError, FormatWarning, ParseError
-from fbacodec.formats import (parse_frames_json, read_animation, read_bap, read_fap,
+from fbacodec.formats import (parse_frames_json, read_animation,
                               read_frames_json, rebase_frames, sniff_kind, write_animation,
                               write_bap, write_fap, write_frames_json)
 

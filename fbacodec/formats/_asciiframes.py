@@ -29,7 +29,7 @@ import math
 import re
 import warnings
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from ..errors import FormatWarning, ParseError
 
@@ -174,18 +174,10 @@ def parse_header(lines: list[Line], eof_line: int, source: str, kind: str, examp
     return Header(version, name, float(fps_tok), int(count_tok), h)
 
 
-@dataclass
-class FramePair:
-    mask_line: Line
-    value_line: Line
-    flags: list[int] = field(default_factory=list)    # normalised to the track's columns
-
-
 def frame_pairs(lines: list[Line], eof_line: int, source: str) -> list[tuple[Line, Line]]:
     """Lines after the header, paired as (mask line, value line)."""
     body = lines[1:]
     if len(body) % 2:
-        last = body[-1]
         raise ParseError("the file ends after a mask line: expected a value line "
                          "'<frame number> <values...>'", source=source, line=eof_line)
     return [(body[i], body[i + 1]) for i in range(0, len(body), 2)]
@@ -267,6 +259,17 @@ def header_count_warning(header: Header, nframes: int, warn: Warnings) -> None:
     if header.nframes != nframes:
         warn.add(f"the header says {header.nframes} frame(s) but the file holds {nframes}; "
                  f"the header count was ignored")
+
+
+def check_writable_frames(frame_numbers, kind: str) -> None:
+    """A writer refuses what its reader would reject: negative or non-increasing frame numbers."""
+    from ..errors import EncodeError
+    fn = [int(x) for x in frame_numbers]
+    for i, x in enumerate(fn):
+        if x < 0 or (i and x <= fn[i - 1]):
+            raise EncodeError(f"cannot write a {kind} file: frame {i} has frame number {x}"
+                              + (f" after {fn[i - 1]}" if i else "")
+                              + " (frame numbers must be >= 0 and increasing)")
 
 
 def format_number(x: float) -> str:

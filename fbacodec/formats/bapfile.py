@@ -28,9 +28,10 @@ from ..animation import BapTrack
 from ..errors import EncodeError
 from ..fileio import read_input_bytes
 from ..tables import NUM_BAPS
-from ._asciiframes import (Warnings, check_frame_number, clean_name, content_lines, decode_text,
-                           format_number, frame_pairs, header_count_warning, normalise_masks,
-                           parse_header, parse_int, value_count_error)
+from ._asciiframes import (Warnings, check_frame_number, check_writable_frames, clean_name,
+                           content_lines, decode_text, format_number, frame_pairs,
+                           header_count_warning, normalise_masks, parse_header, parse_int,
+                           value_count_error)
 
 KNOWN_BAP_VERSIONS = ("2.1", "3.0", "3.1", "3.2")
 
@@ -104,6 +105,7 @@ def write_bap(track: BapTrack, dialect: str = "3.2") -> str:
     except KeyError:
         raise ValueError(f"unknown BAP dialect {dialect!r}; "
                          f"choose one of {', '.join(BAP_DIALECTS)}") from None
+    check_writable_frames(track.frame_numbers, ".bap")
     beyond = np.nonzero(track.mask[:, d.mask_entries:].any(axis=0))[0]
     if beyond.size:
         first = d.mask_entries + 1 + int(beyond[0])

@@ -35,12 +35,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..animation import FapTrack
-from ..errors import ParseError
 from ..fileio import read_input_bytes
 from ..tables import NUM_FAPS
-from ._asciiframes import (Warnings, check_frame_number, clean_name, content_lines, decode_text,
-                           format_number, frame_pairs, header_count_warning, normalise_masks,
-                           parse_header, parse_int, value_count_error)
+from ._asciiframes import (Warnings, check_frame_number, check_writable_frames, clean_name,
+                           content_lines, decode_text, format_number, frame_pairs,
+                           header_count_warning, normalise_masks, parse_header, parse_int,
+                           value_count_error)
 
 KNOWN_FAP_VERSIONS = ("2.0", "2.1", "2.2")
 
@@ -168,6 +168,7 @@ def write_fap(track: FapTrack, dialect: str = "2.1") -> str:
     except KeyError:
         raise ValueError(f"unknown FAP dialect {dialect!r}; "
                          f"choose one of {', '.join(FAP_DIALECTS)}") from None
+    check_writable_frames(track.frame_numbers, ".fap")
     end = (" " if d.trailing_space else "") + d.newline
     out = [f"{d.version} {clean_name(track.name, d.name_without_spaces)} "
            f"{format_number(track.frame_rate)} {track.nframes}{end}"]

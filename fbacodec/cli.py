@@ -68,16 +68,23 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 @contextlib.contextmanager
 def _reporting():
-    """Run a command body: bad input becomes one error line and exit 1, warnings one line each."""
+    """Run a command body: bad input becomes one error line and exit 1, warnings one line each.
+
+    Warnings are held until the command succeeds: when it fails, the error line is the only
+    output (a damaged stream typically trips several "marker bit is 0" repairs before the
+    error that stops it, and those would only bury the error)."""
+    held: list = []
     with warnings.catch_warnings():
         warnings.simplefilter("always", FormatWarning)
-        warnings.showwarning = _show_warning
+        warnings.showwarning = lambda message, *a, **k: held.append(message)
         try:
             yield
         except FbaCodecError as e:
             raise CliError(_one_line(str(e))) from None
         except OSError as e:
             raise CliError(_one_line(_os_error_message(e))) from None
+    for message in held:
+        _show_warning(message, None, None, None)
 
 
 def _check_output_path(path: str, option: str = "output") -> None:

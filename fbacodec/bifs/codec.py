@@ -68,6 +68,7 @@ __all__ = ["BifsDecoder", "BifsEncoder", "BifsStats", "encode_stream", "decode_s
 DEFAULT_MAX_DEPTH = 64
 MAX_ZERO_WIDTH_ELEMENTS = 65536
 MAX_VERSION = 10
+_GUARD_ZEROS = 64
 QUANT_SF = frozenset(("SFInt32", "SFFloat", "SFRotation", "SFVec2f", "SFVec3f", "SFColor"))
 NCOMP = {"SFInt32": 1, "SFFloat": 1, "SFVec2f": 2, "SFVec3f": 3, "SFColor": 3, "SFRotation": 4,
          "SFVec4f": 4}
@@ -314,10 +315,12 @@ class BifsDecoder:
     """Decodes BIFS command frames (access units) of one stream with config ``config``."""
 
     def __init__(self, config: BifsConfig, *, gpac_compat: bool = False,
-                 max_depth: int = DEFAULT_MAX_DEPTH, collect_stats: bool = False):
+                 gpac_list_guard: bool = False, max_depth: int = DEFAULT_MAX_DEPTH,
+                 collect_stats: bool = False):
         self.s = _State(config, gpac_compat, max_depth, collect_stats)
         self.config = config
         self.gpac_compat = gpac_compat
+        self.gpac_list_guard = gpac_list_guard
         self._r: BitReader | None = None
         self._nbytes = 0
 
@@ -333,9 +336,13 @@ class BifsDecoder:
     # -- entry ---------------------------------------------------------------------------------
     def decode_au(self, data: bytes, time: int = 0) -> AccessUnit:
         data = bytes(data)
-        r = BitReader(data, what=f"BIFS AU @{time}")
-        self._r = r
         self._nbytes = len(data)
+        if self.gpac_list_guard:
+            # GPAC reads 0-bits past the end of an AU; the guard makes such reads reachable
+            r = BitReader(data + bytes(_GUARD_ZEROS), what=f"BIFS AU @{time}")
+        else:
+            r = BitReader(data, what=f"BIFS AU @{time}")
+        self._r = r
         s = self.s
         s._begin_au()
         au = AccessUnit(time=time)
@@ -349,7 +356,7 @@ class BifsDecoder:
                     break
         except RecursionError:
             raise r.error("nesting too deep for the Python stack") from None
-        payload = r.pos
+        payload = min(r.pos, 8 * len(data))
         s._end_au(8 * len(data), payload)
         return au
 
@@ -409,6 +416,12 @@ class BifsDecoder:
                 target = self._node_ref(r, "NodeInsert target")
                 nd = node_def(target.type)
                 if not nd.has_field("children"):
+                    if self.gpac_list_guard:
+                        # what GPAC makes of the bogus command of fba_body AU 2 (§3.6): no
+                        # child NDT, the node decodes as NULL
+                        position = self._pos_type(r, 8)
+                        r.read_bit("isReused")
+                        return [NodeInsert(target.node_id, None, position)]
                     raise r.error(f"NodeInsert into {target.type}, which has no children field",
                                   pos=pos)
                 position = self._pos_type(r, 8)
@@ -638,7 +651,7 @@ class BifsDecoder:
                      store: bool) -> dict:
         values = node.fields if store else {}
         def_fields = nd.def_fields
-        compat = self.gpac_compat
+        compat = self.gpac_list_guard
         if r.read_bit("isMask"):
             for f in def_fields:
                 if r.read_bit(f"mask bit {f.name}"):
@@ -682,6 +695,7 @@ class BifsDecoder:
                 return self._pmf(r, node, f, ppos)
         if r.read_bit("MF reserved"):
             return []
+        guard = self.gpac_list_guard
         compat = self.gpac_compat
         is_node = f.type == "MFNode"
         saved_qp = s.active_qp
@@ -699,7 +713,7 @@ class BifsDecoder:
             i = 0
             while True:
                 if count is None:
-                    if not (compat and self._gpac_exhausted(r)):
+                    if not (guard and self._gpac_exhausted(r)):
                         end = r.read_bit("MF list endFlag")
                     else:
                         end = 1
@@ -1449,11 +1463,13 @@ def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predicti
 
 
 def decode_stream(dsi: bytes, oti: int, aus, *, timescale: int = 1000, gpac_compat: bool = False,
+                  gpac_list_guard: bool = False,
                   max_depth: int = DEFAULT_MAX_DEPTH) -> BifsStream:
     """Decode a whole stream: ``aus`` is a list of ``(time, bytes)`` (or ``(time, bytes,
     is_rap)``) in decoding order."""
     cfg = decode_bifs_config(dsi, oti)
-    dec = BifsDecoder(cfg, gpac_compat=gpac_compat, max_depth=max_depth)
+    dec = BifsDecoder(cfg, gpac_compat=gpac_compat, gpac_list_guard=gpac_list_guard,
+                      max_depth=max_depth)
     out = BifsStream(cfg, timescale=timescale)
     for item in aus:
         t, data = item[0], item[1]

@@ -192,6 +192,21 @@ def test_unknown_version_warns_once():
     assert t.values[0, 2] == 1
 
 
+def test_header_count_may_be_the_sequence_length():
+    # 3 records, last frame 9: "3" and "10" are both consistent, "5" is not
+    for count, warned in ((3, False), (10, False), (5, True)):
+        text = fap_text([(0, {3: 1}), (4, {3: 2}), (9, {3: 3})], header=f"2.1 x 25 {count}")
+        t, msgs = read_recording(parse_fap, text)
+        assert bool(msgs) == warned and list(t.frame_numbers) == [0, 4, 9]
+
+
+def test_xface_header_count_is_last_frame_plus_one():
+    t = FapTrack.empty(2, 25.0, "x")
+    t.frame_numbers[:] = [1, 52]
+    assert write_fap(t, "xface").startswith("2.1 x 25 53 \r\n")
+    assert write_fap(t, "2.1").startswith("2.1 x 25 2\n")
+
+
 def test_gaps_and_start_above_zero_kept():
     t, msgs = read_recording(parse_fap, fap_text([(5, {3: 1}), (6, {3: 2}), (30, {3: 3})]))
     assert msgs == [] and list(t.frame_numbers) == [5, 6, 30]
@@ -400,7 +415,7 @@ def test_write_21_exact_text():
 
 def test_write_xface_crlf_and_one_token_name():
     text = write_fap(small_track(), "xface")
-    assert text.startswith("2.1 my_anim 25 2 \r\n")
+    assert text.startswith("2.1 my_anim 25 4 \r\n")       # frames 0 and 3: length 4
     assert text.count("\r\n") == 5 and text.count("\n") == 5
     assert "\r\n0 5 0 63 0 120 -3000 \r\n" in text
 

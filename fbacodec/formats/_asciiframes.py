@@ -7,7 +7,8 @@ file-formats.md §3 and fba-stream-notes.md item 10:
 * lines whose first non-blank character is ``#`` are comments, anywhere; blank lines are skipped;
   LF, CRLF and lone CR end lines; tokens are separated by any whitespace (TABs occur);
 * the header is ``VERSION NAME... FPS NFRAMES``, parsed from both ends (a name may hold spaces);
-  NFRAMES is advisory (a warning when it disagrees with the frames found);
+  NFRAMES is advisory: it may count the frame records or give the sequence length (last frame
+  number + 1); anything else is a warning;
 * the length of a mask line is tolerated: every line is first brought to the file's usual length
   (the most common one), then the usual length is mapped to the track's column count.  A flag
   that would have to be cut away but is 1 cannot be repaired and is a ParseError;
@@ -255,8 +256,13 @@ def check_frame_number(fn: int, prev: int | None, line: Line, source: str) -> No
                          line=line.number, column=line.columns[0])
 
 
-def header_count_warning(header: Header, nframes: int, warn: Warnings) -> None:
-    if header.nframes != nframes:
+def header_count_warning(header: Header, frame_numbers, warn: Warnings) -> None:
+    """The header's NFRAMES is advisory.  It may count the frame records or give the sequence
+    length (last frame number + 1, the EPFL header's "Sequence length", what Xface needs since it
+    indexes frames by number); anything else is a warning."""
+    nframes = len(frame_numbers)
+    length = int(frame_numbers[-1]) + 1 if nframes else 0
+    if header.nframes not in (nframes, length):
         warn.add(f"the header says {header.nframes} frame(s) but the file holds {nframes}; "
                  f"the header count was ignored")
 

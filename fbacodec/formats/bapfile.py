@@ -82,7 +82,7 @@ def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
         mask[f, on] = True
         for j, k in enumerate(on):
             values[f, k] = parse_int(toks[1 + j], vline, 1 + j, source, f"BAP {k + 1} value", warn)
-    header_count_warning(header, n, warn)
+    header_count_warning(header, frame_numbers, warn)
     warn.issue()
     return BapTrack(header.fps, frame_numbers, mask, values, header.name)
 

@@ -60,6 +60,7 @@ class FapDialect:
     single_value_fap12: bool = False     # Greta: FAP 1 / 2 as one value when that is lossless
     trailing_space: bool = False         # Xface ends every line with a space
     name_without_spaces: bool = False    # Xface reads the name as one token
+    count_is_length: bool = False        # Xface indexes frames by number: NFRAMES = last + 1
 
 
 FAP_DIALECTS: dict[str, FapDialect] = {
@@ -67,7 +68,7 @@ FAP_DIALECTS: dict[str, FapDialect] = {
     "strict": FapDialect("strict", "2.1"),
     "2.0": FapDialect("2.0", "2.0"),
     "xface": FapDialect("xface", "2.1", newline="\r\n", trailing_space=True,
-                        name_without_spaces=True),
+                        name_without_spaces=True, count_is_length=True),
     "greta": FapDialect("greta", "2.1", mask_entries=69, single_value_fap12=True),
 }
 
@@ -144,7 +145,7 @@ def parse_fap(text: str, source: str = "<fap>") -> FapTrack:
     if single[1]:
         warn.add(f"{single[1]} frame(s) gave FAP 2 (expression) as a single value (Greta); read "
                  f"as expression_select1 = value, expression_intensity1 = 63, the rest 0")
-    header_count_warning(header, n, warn)
+    header_count_warning(header, frame_numbers, warn)
     warn.issue()
     return FapTrack(header.fps, frame_numbers, mask, values, viseme, expression, header.name)
 
@@ -162,6 +163,8 @@ def write_fap(track: FapTrack, dialect: str = "2.1") -> str:
     concerned; Greta's single-value FAP 1 / FAP 2 is used only where it is lossless
     (FAP 1 = (v, 0, 63, 0), FAP 2 = (v, 63, 0, 0, 0, 0)), else the full form is written.
     Names: whitespace runs become one space (``_`` for xface), an empty name ``untitled``.
+    The header's frame count is the number of frames, except for xface: last frame number + 1
+    (Xface stores frame FRAMENO at index FRAMENO of an NFRAMES array).
     """
     try:
         d = FAP_DIALECTS[dialect]
@@ -170,8 +173,11 @@ def write_fap(track: FapTrack, dialect: str = "2.1") -> str:
                          f"choose one of {', '.join(FAP_DIALECTS)}") from None
     check_writable_frames(track.frame_numbers, ".fap")
     end = (" " if d.trailing_space else "") + d.newline
+    count = track.nframes
+    if d.count_is_length and count:
+        count = max(count, int(track.frame_numbers[-1]) + 1)
     out = [f"{d.version} {clean_name(track.name, d.name_without_spaces)} "
-           f"{format_number(track.frame_rate)} {track.nframes}{end}"]
+           f"{format_number(track.frame_rate)} {count}{end}"]
     pad = ["0"] * (d.mask_entries - NUM_FAPS)
     for f in range(track.nframes):
         m = track.mask[f]

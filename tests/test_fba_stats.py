@@ -168,3 +168,28 @@ def test_compressed_bits():
     assert res == {"gzip": 8 * len(gz), "xz": 8 * len(xz)}
     assert gzip.decompress(gz) == data and lzma.decompress(xz) == data
     assert res["gzip"] < 8 * len(data)
+
+
+# --- scripts/bench_fba.py on the smallest shared file ---------------------------------------------
+
+def test_bench_script_smoke():
+    import importlib.util
+    from pathlib import Path
+    repo = Path(__file__).resolve().parents[1]
+    sweep = repo.parent / "shared" / "realdata" / "bap" / "vreng_sweep_bap101_v31.bap"
+    if not sweep.exists():
+        pytest.skip(f"{sweep} not found")
+    spec = importlib.util.spec_from_file_location("bench_fba", repo / "scripts" / "bench_fba.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    row = bench.bench_file(sweep, 1, (1, 4))
+    assert row["frames"] == 37 and row["kind"] == "bap"
+    assert all(row["quant"][q]["reconstruction_ok"] for q in (1, 4))
+    assert row["quant"][4]["bits"] < row["quant"][1]["bits"]
+    assert row["naive_bits"] > row["default_bits"] > 0
+    assert row["inter_ideal_bits"] > 0 and row["inter_data_bits"] > 0
+    assert row["gzip_bits_per_frame"] == compressed_bits(sweep.read_bytes())["gzip"] / 37
+    text, checks = bench.report([row], (1, 4))
+    assert "vreng_sweep_bap101_v31.bap" in text
+    assert any(name.startswith("BAP files") for name, _, _ in checks)
+    assert all(ok in (True, False) for _, ok, _ in checks)

@@ -10,8 +10,9 @@ integers, so the result is deterministic.  The story (when the blink, smile, tur
 happen) is laid out on a 4-second timeline stretched to ``seconds``; oscillations (syllables, the
 wave) keep their real-time rates.  Magnitudes are plausible in the standard's units (FAPU;
 1e-5 rad for rotations) and inside the default intra ranges of fba-stream.md §6.3 (QP x range),
-e.g. eyelids close by 1000 IRISD/1024 (one iris diameter), the jaw opens up to about 360 MNS
-units, the head turns by 0.12 rad (12000 AU) and the arm is raised by 1.4 rad.
+e.g. the upper eyelids move down by up to 1000 IRISD units (IRISD = iris diameter / 1024, so
+about one iris diameter), the jaw opens by up to about 360 MNS units, the head turns by 0.12 rad
+(12000 AU) and the arm is raised by 1.4 rad.
 """
 
 from __future__ import annotations

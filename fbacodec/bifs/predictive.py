@@ -1,0 +1,801 @@
+"""Predictive MF field coding (PMF, usePredictiveMFField; bifs.md §5), decoder and encoder.
+
+Layering: the arithmetic coding step and the adaptive model are those of
+:mod:`fbacodec.entropy.sac` (``Model``, ``SacDecoder.decode``, ``SacEncoder.encode``; bifs.md
+5.3-5.5 is the same coder); this module adds what is specific to BIFS (bifs.md 5.4/5.5):
+
+* the segment layout of intraModes 0, 1, 2 (and 3, decoded as GPAC does);
+* GPAC's rewinds: "AA end" moves the read position back by 14 - skip bits, "AA leave" by
+  16 - skip (``skip`` = look-ahead bits read past the end of the AU, accumulated over the field;
+  no move when skip >= 14/16), and only if a bit was fetched since the last rewind;
+* the intraMode 2 flag bit, "AA restart" and its late zero-counter clear;
+* the look-ahead failure (5.6): :func:`lookahead_failures` / :func:`padding_fix`.
+
+Public API
+----------
+``PmfContext``: the coding context of one field (category, QNbBits, ncomp, bounds or offset).
+``decode_predictive_mf(reader, ctx, info=None) -> list``: reads a field that follows
+``isPredictive = 1``.
+``encode_predictive_mf(writer, codes, ctx, ...) -> PmfEncodeResult | None``: writes one from
+quantised codes (without the isPredictive bit).
+``decode_field`` / ``encode_field``: the glue :mod:`fbacodec.bifs.codec` calls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field as dc_field
+from typing import Sequence
+
+import numpy as np
+
+from ..bits import BitReader, BitWriter, bitsize
+from ..entropy.sac import TOP, Model, SacDecoder, SacEncoder
+from ..errors import BitstreamError, EncodeError, EndOfStreamError, UnsupportedError
+from . import quant as Q
+
+__all__ = ["PmfContext", "PmfSegment", "PmfEncodeResult", "decode_predictive_mf",
+           "encode_predictive_mf", "lookahead_failures", "padding_fix", "MAX_COMP_NBITS",
+           "decode_field", "encode_field"]
+
+#: largest compNbBits the 16-bit coder supports (bifs.md 5.3)
+MAX_COMP_NBITS = 13
+ZMAX = 22
+#: zero run a segment may end with before its look-ahead can trip (bifs.md 5.6)
+W_END = 14      # "AA end": the decoder has fetched 14 bits past the segment
+W_LEAVE = 16    # "AA leave" after the last predicted value of intraMode 2
+
+
+@dataclass
+class PmfContext:
+    """The coding context of a predictive field, as for its plain coding (bifs.md 5.1).
+
+    ``category`` (Q), ``nbits`` (QNbBits), ``ncomp`` (components per element: 1 MFFloat/MFInt32,
+    2 MFVec2f, 3 MFVec3f/MFColor); float fields: ``bmin``/``bmax`` per component (after the QP
+    intersection, :func:`fbacodec.bifs.quant.type_on`); integer fields (categories 13, 14):
+    ``int_offset`` (node-table minimum, e.g. -1 for coordIndex) and no bounds.
+    ``max_fields``: the largest numFields the decoder accepts (elements may cost 0 bits, so
+    this bounds memory and time on hostile input).
+    """
+
+    category: int
+    nbits: int
+    ncomp: int
+    bmin: tuple = ()
+    bmax: tuple = ()
+    int_offset: int | None = None
+    field_type: str | None = None
+    max_fields: int = 1 << 21
+
+    @property
+    def is_int(self) -> bool:
+        return self.int_offset is not None
+
+    @property
+    def nbounds(self) -> int:
+        """Number of compMin values / models: 3 for category 1, 2 for category 2, else 1."""
+        return 3 if self.category == 1 else 2 if self.category == 2 else 1
+
+    def bound_of(self, c: int) -> int:
+        return c if self.nbounds > 1 else 0
+
+    def check(self, exc=EncodeError, pos=None, what=None):
+        if self.category in (9, 10):
+            raise UnsupportedError(
+                "predictive normals/rotations (categories 9, 10) are not supported: GPAC's "
+                "decoder of them is untested and wrong for intra values (bifs.md 5.2)", pos,
+                what=what)
+        if not 1 <= self.ncomp <= 3:
+            raise exc(f"predictive MF field with {self.ncomp} components (1..3 expected)")
+        if self.nbounds > 1 and self.ncomp != self.nbounds:
+            raise exc(f"category {self.category} needs {self.nbounds} components, "
+                      f"got {self.ncomp}")
+        if not 0 <= self.nbits <= 31:
+            raise exc(f"QNbBits {self.nbits} outside 0..31")
+        if not self.is_int and (len(self.bmin) < self.ncomp or len(self.bmax) < self.ncomp):
+            raise exc("float predictive field needs bmin/bmax per component")
+
+    def reconstruct(self, codes) -> list:
+        """Field values from codes (n x ncomp ints), as the decoder rebuilds them (5.2)."""
+        arr = np.asarray(codes, dtype=np.int64).reshape(-1, self.ncomp)
+        if self.is_int:
+            return (arr[:, 0] + int(self.int_offset)).tolist()
+        vals = Q.pmf_dequantize_array(arr, self.bmin[:self.ncomp], self.bmax[:self.ncomp],
+                                      self.nbits)
+        if self.ncomp == 1:
+            return vals[:, 0].tolist()
+        return [tuple(row) for row in vals.tolist()]
+
+
+@dataclass
+class PmfSegment:
+    """One arithmetic segment whose decoder look-ahead reaches past it (bifs.md 5.6).
+
+    ``end``: bit offset (in the writer) just after the segment; ``tail_zeros``: the encoder's
+    zero counter there (T); ``window``: 14 (AA end) or 16 (AA leave of intraMode 2)."""
+
+    end: int
+    tail_zeros: int
+    window: int
+
+    def trips(self, bits, end: int | None = None) -> bool:
+        """True if GPAC's decoder hits a zero run of 22 in this segment's look-ahead, given the
+        bits that follow (``bits``: bitarray of the AU; past ``end`` (default its length) the
+        decoder reads 0)."""
+        need = ZMAX - self.tail_zeros           # zero look-ahead bits that make it trip
+        if need <= 0:
+            return True
+        if need > self.window - 1:
+            return False
+        stop = len(bits) if end is None else end
+        lo = self.end
+        hi = min(lo + need, stop)
+        if hi > lo and bits.find(1, lo, hi) >= 0:
+            return False
+        return True                              # zeros up to `need` bits (or the end)
+
+
+@dataclass
+class PmfEncodeResult:
+    """What :func:`encode_predictive_mf` wrote."""
+
+    intra_mode: int
+    comp_nbits: int
+    comp_min: tuple
+    intra_interval: int | None
+    intra_at: list                 # indices coded intra after index 0 (modes 1, 2)
+    start: int                     # writer offset of the field (after isPredictive)
+    end: int                       # writer offset after the field
+    segments: list                 # PmfSegment whose look-ahead leaves the field (check per AU)
+
+
+# --- look-ahead checks (bifs.md 5.6) ----------------------------------------------------------
+
+def lookahead_failures(bits, segments: Sequence[PmfSegment], end: int | None = None) -> list:
+    """The segments of ``segments`` whose decoder look-ahead trips on ``bits`` (the finished
+    AU as a bitarray, padding and appended bytes included; past ``end``, default its length,
+    bits read as 0).  An empty list: GPAC decodes the predictive fields exactly."""
+    return [s for s in segments if s.trips(bits, end)]
+
+
+def padding_fix(bits, segments: Sequence[PmfSegment], used_bits: int) -> int | None:
+    """How many 0xFF bytes to append after the zero byte-alignment of an AU whose command
+    frame ends at bit ``used_bits`` so that no look-ahead trips: 0 if none is needed with the
+    AU as written (zero padding, nothing appended), 1 if one FF fixes it, None if no padding
+    can (the field must be re-coded: plainly or with other parameters)."""
+    aligned = (used_bits + 7) // 8 * 8
+    payload = bits[:used_bits]
+    padded = payload + [0] * (aligned - used_bits)
+    if not lookahead_failures(padded, segments):
+        return 0
+    with_ff = padded + [1] * 8
+    if not lookahead_failures(with_ff, segments):
+        return 1
+    return None
+
+
+# --- decoder -----------------------------------------------------------------------------------
+
+class _AADecoder(SacDecoder):
+    """``SacDecoder`` with GPAC's raw rewinds and the BIFS bookkeeping.
+
+    Tracks the raw read position itself (segment start + fetched + stuffing bits consumed), so
+    that "AA end"/"AA leave" can move back by exactly 14/16 - skip raw bits as GPAC does, and
+    records every failed stuffing check (a 0 where a stuffing 1 is due)."""
+
+    def __init__(self, reader):
+        super().__init__(reader, past_end="zero")
+        self.open = False
+        self.seg_start = reader.pos
+        self.consumed = 0
+        self.failures = []       # (fetch index, raw bit position, in_restart)
+        self.in_restart = False
+        self.swallowed = []      # raw positions of stuffing bits consumed
+
+    def begin(self):
+        """AA start."""
+        self.seg_start = self.reader.pos
+        self.consumed = 0
+        self.failures = []
+        self.swallowed = []
+        self.start()
+        self.open = True
+
+    def fetch(self):
+        if self.zero_run == ZMAX:
+            raw = self.seg_start + self.fetched + self.consumed
+            r = self.reader
+            b = r.bits[raw] if raw < r.end else 0
+            if b:
+                self.consumed += 1
+                self.swallowed.append((self.fetched + 1, raw))
+            else:
+                self.failures.append((self.fetched + 1, raw, self.in_restart))
+        return super().fetch()
+
+    def raw_pos(self) -> int:
+        return self.seg_start + self.fetched + self.consumed
+
+    def rewind(self, window: int, what: str):
+        """AA end (window 14) / AA leave (16): GPAC's rewind of window - skip raw bits."""
+        if not self.open:
+            return
+        self.open = False
+        r = self.reader
+        for idx, pos, restart in self.failures:
+            if restart and idx > self.fetched - 2:
+                continue       # a failed fetch in the final restart is harmless (GPAC, 5.6)
+            raise BitstreamError(
+                "missing stuffing bit in predictive MF field arithmetic data"
+                + (" (in the decoder's look-ahead after the segment: GPAC fails here too)"
+                   if idx > self.fetched - window else ""), pos,
+                expected="1 after 22 zero bits", found=0, what=r.what)
+        raw = self.raw_pos()
+        real = min(raw, r.end)
+        land = real if self.skip >= window else real - (window - self.skip)
+        seg_end = raw - window   # where the segment ends if the look-ahead had no stuffing
+        if seg_end > r.end:
+            raise EndOfStreamError(f"truncated: predictive MF field {what} runs past the end "
+                                   f"of the data", r.end, what=r.what)
+        r.pos = max(land, 0)
+
+    def flag(self) -> int:
+        """The intraMode 2 isIntra flag: the oldest bit of the window, then one fetch."""
+        b = self.code >> 15
+        self.code = ((self.code << 1) | self.fetch()) & TOP
+        self.open = True
+        return b
+
+    def restart(self):
+        """AA restart (intraMode 2 after a predicted value): two fetches, then reset; the zero
+        counter is cleared only after the fetches (bifs.md 5.5)."""
+        self.in_restart = True
+        try:
+            for _ in range(2):
+                self.code = ((self.code << 1) | self.fetch()) & TOP
+        finally:
+            self.in_restart = False
+        self.low = 0
+        self.high = TOP
+        self.zero_run = 0
+
+
+def _read_comp_min(r: BitReader, ctx: PmfContext) -> list:
+    half = 1 << ctx.nbits
+    return [r.read(ctx.nbits + 1, "compMin") - half for _ in range(ctx.nbounds)]
+
+
+def _read_comp_nbits(r: BitReader) -> int:
+    pos = r.pos
+    nb = r.read(5, "compNbBits")
+    if nb > MAX_COMP_NBITS:
+        raise r.error("predictive MF field compNbBits too large for the 16-bit arithmetic coder",
+                      pos=pos, expected=f"<= {MAX_COMP_NBITS}", found=nb)
+    return nb
+
+
+def _read_interval(r: BitReader) -> int:
+    pos = r.pos
+    k = r.read(5, "intraInterval bits")
+    iv = r.read(k, "intraInterval")
+    if iv == 0:
+        raise r.error("predictive MF field intraInterval 0 (GPAC divides by zero)", pos=pos,
+                      expected=">= 1", found=0)
+    return iv
+
+
+def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None = None) -> list:
+    """Decode a predictive MF field (bifs.md 5.2); ``reader`` is just after isPredictive = 1.
+
+    Returns the field values: ints (offset applied) for integer fields, float32 values
+    (ncomp 1) or tuples of float32 values, reconstructed with :func:`quant.pmf_dequantize`.
+    On return ``reader.pos`` is just after the field, where GPAC resumes.  ``info`` (a dict),
+    if given, receives the coding parameters: ``intra_mode``, ``n``, ``comp_nbits``,
+    ``comp_min``, ``intra_interval``, ``intra_at``, ``updates``, ``codes``, ``segments``
+    (reader offsets after each rewind), ``skip``, ``start``, ``end``.
+    Bad streams raise a positioned :class:`BitstreamError` (EndOfStreamError when truncated).
+    """
+    r = reader
+    ctx.check(BitstreamError, r.pos, r.what)
+    start = r.pos
+    nb = r.read(5, "numFields bits")
+    npos = r.pos
+    n = r.read(nb, "numFields")
+    if n == 0:
+        raise r.error("predictive MF field with numFields 0 (GPAC crashes on it)", pos=npos,
+                      expected=">= 1", found=0)
+    if n > ctx.max_fields:
+        raise r.error("predictive MF field numFields above the decoder's limit", pos=npos,
+                      expected=f"<= {ctx.max_fields}", found=n)
+    mode = r.read(2, "intraMode")
+    interval = None
+    if mode == 1:
+        interval = _read_interval(r)
+    ncomp = ctx.ncomp
+    qn = ctx.nbits
+    comp_nbits = 0
+    comp_min = [0] * ctx.nbounds
+    if mode != 3:
+        comp_nbits = _read_comp_nbits(r)
+        comp_min = _read_comp_min(r, ctx)
+    # cheap plausibility check before allocating: the intra values must be in the AU
+    if mode == 1 and qn * ncomp and (n - 1) // interval * (1 + qn * ncomp) > r.remaining() + 64:
+        raise r.error("predictive MF field: numFields/intraInterval need more intra bits than "
+                      "the access unit holds", pos=npos, found=n)
+    bof = [ctx.bound_of(c) for c in range(ncomp)]
+    models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
+    codes = np.zeros((n, ncomp), dtype=np.int64)
+    zero_rows = set()
+    intra_at = []
+    updates = []
+    segments = []
+
+    def intra(k):
+        for c in range(ncomp):
+            codes[k, c] = r.read(qn, "intra value")
+
+    def update(k):
+        nonlocal interval, comp_nbits, comp_min, models
+        upd = {}
+        if mode == 1:
+            interval = _read_interval(r)
+            upd["interval"] = interval
+        if r.read(1, "compNbBits flag"):
+            comp_nbits = _read_comp_nbits(r)
+            upd["compNbBits"] = comp_nbits
+        if r.read(1, "compMin flag"):
+            comp_min = _read_comp_min(r, ctx)
+            upd["compMin"] = list(comp_min)
+        models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
+        updates.append([k, upd])
+
+    intra(0)
+    aa = _AADecoder(r)
+    if n > 1:
+        aa.begin()
+    prev = codes[0].tolist()
+    last_intra = True
+    dec = aa.decode
+    for k in range(1, n):
+        if mode == 0 or (mode == 1 and k % interval):
+            cur = [prev[c] + dec(models[bof[c]]) + comp_min[bof[c]] for c in range(ncomp)]
+            codes[k] = cur
+            prev = cur
+            last_intra = False
+            if aa.skip > W_LEAVE:
+                raise EndOfStreamError("truncated: predictive MF field arithmetic data runs past "
+                                       "the end of the access unit", r.end, what=r.what)
+        elif mode == 1:
+            aa.rewind(W_END, "segment")
+            segments.append(r.pos)
+            if r.read(1, "updateFlag"):
+                update(k)
+            intra(k)
+            intra_at.append(k)
+            prev = codes[k].tolist()
+            last_intra = True
+            if k < n - 1:
+                aa.begin()
+        elif mode == 2:
+            if aa.flag():
+                aa.rewind(W_LEAVE, "segment")
+                if r.read(1, "updateFlag"):
+                    update(k)
+                intra(k)
+                intra_at.append(k)
+                prev = codes[k].tolist()
+                last_intra = True
+                if k < n - 1:
+                    aa.begin()
+            else:
+                cur = [prev[c] + dec(models[bof[c]]) + comp_min[bof[c]] for c in range(ncomp)]
+                codes[k] = cur
+                prev = cur
+                aa.restart()
+                last_intra = False
+                if aa.skip > W_LEAVE:
+                    raise EndOfStreamError("truncated: predictive MF field arithmetic data runs "
+                                           "past the end of the access unit", r.end, what=r.what)
+        else:       # intraMode 3: nothing is read, GPAC leaves the elements at 0
+            zero_rows.add(k)
+            last_intra = False
+    if n > 1 and not last_intra:
+        aa.rewind(W_LEAVE if mode == 2 else W_END, "segment")
+        segments.append(r.pos)
+    if info is not None:
+        info.update(intra_mode=mode, n=n, comp_nbits=comp_nbits, comp_min=list(comp_min),
+                    intra_interval=interval, intra_at=intra_at, updates=updates,
+                    codes=codes.tolist(), segments=segments, skip=aa.skip, start=start,
+                    end=r.pos)
+    values = ctx.reconstruct(codes)
+    if zero_rows:
+        zero = 0 if ctx.is_int else (0.0 if ncomp == 1 else (0.0,) * ncomp)
+        for k in zero_rows:
+            values[k] = zero
+    return values
+
+
+# --- encoder -------------------------------------------------------------------------------
+
+def _check_codes(codes, ctx: PmfContext) -> np.ndarray:
+    arr = np.asarray(codes, dtype=np.int64)
+    if arr.ndim == 1:
+        arr = arr.reshape(-1, 1)
+    if arr.ndim != 2 or arr.shape[1] != ctx.ncomp:
+        raise EncodeError(f"predictive MF field codes must be n x {ctx.ncomp}, got shape "
+                          f"{arr.shape}")
+    if len(arr) == 0:
+        raise EncodeError("a predictive MF field needs at least one value (numFields >= 1)")
+    if len(arr) >= 1 << 31:
+        raise EncodeError("too many values for a predictive MF field")
+    top = (1 << ctx.nbits) - 1
+    if (arr < 0).any() or (arr > top).any():
+        raise EncodeError(f"predictive MF field codes must lie in 0..{top} (QNbBits "
+                          f"{ctx.nbits})")
+    return arr
+
+
+def _bound_cols(ctx: PmfContext) -> list:
+    return [[c for c in range(ctx.ncomp) if ctx.bound_of(c) == b] for b in range(ctx.nbounds)]
+
+
+def _params_for(deltas: np.ndarray, ctx: PmfContext):
+    """(compNbBits, compMin per bound) covering every delta row of ``deltas``."""
+    if len(deltas) == 0:
+        return 0, [0] * ctx.nbounds
+    cmin = []
+    width = 0
+    for cols in _bound_cols(ctx):
+        d = deltas[:, cols]
+        lo = int(d.min())
+        cmin.append(lo)
+        width = max(width, int(d.max()) - lo)
+    return bitsize(width), cmin
+
+
+class _Plan:
+    """An explicit coding plan: the mode, intra positions and ArrayQPUpdates."""
+
+    def __init__(self, mode, comp_nbits, comp_min, interval=None, intra_at=(), updates=None):
+        self.mode = mode
+        self.comp_nbits = comp_nbits
+        self.comp_min = list(comp_min)
+        self.interval = interval
+        self.intra_at = set(intra_at)
+        self.updates = dict(updates or {})   # index -> {"interval", "compNbBits", "compMin"}
+
+
+def _write_interval(w: BitWriter, iv: int):
+    if not 1 <= iv < (1 << 31):
+        raise EncodeError(f"intraInterval {iv} outside 1..2^31-1")
+    k = bitsize(iv)
+    w.write(k, 5)
+    w.write(iv, k)
+
+
+def _write_comp_nbits(w: BitWriter, nb: int):
+    if not 0 <= nb <= MAX_COMP_NBITS:
+        raise EncodeError(f"compNbBits {nb} outside 0..{MAX_COMP_NBITS} (the 16-bit coder "
+                          f"cannot carry larger models, bifs.md 5.3)")
+    w.write(nb, 5)
+
+
+def _write_comp_min(w: BitWriter, cmin, ctx: PmfContext):
+    half = 1 << ctx.nbits
+    if len(cmin) != ctx.nbounds:
+        raise EncodeError(f"compMin needs {ctx.nbounds} values, got {len(cmin)}")
+    for m in cmin:
+        if not -half <= m < half:
+            raise EncodeError(f"compMin {m} does not fit QNbBits + 1 = {ctx.nbits + 1} bits")
+        w.write(m + half, ctx.nbits + 1)
+
+
+def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
+    """Write the field into a fresh writer.  Returns (writer, segments, intra list).
+    Raises EncodeError when a delta does not fit the plan's models."""
+    w = BitWriter()
+    n, ncomp = arr.shape
+    qn = ctx.nbits
+    mode = plan.mode
+    if mode not in (0, 1, 2):
+        raise EncodeError(f"intraMode {mode} cannot be written (0, 1, 2)")
+    nb = bitsize(n)
+    w.write(nb, 5)
+    w.write(n, nb)
+    w.write(mode, 2)
+    interval = plan.interval
+    if mode == 1:
+        if interval is None:
+            raise EncodeError("intraMode 1 needs an intraInterval")
+        _write_interval(w, interval)
+    comp_nbits = plan.comp_nbits
+    comp_min = list(plan.comp_min)
+    _write_comp_nbits(w, comp_nbits)
+    _write_comp_min(w, comp_min, ctx)
+    bof = [ctx.bound_of(c) for c in range(ncomp)]
+    models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
+    rows = arr.tolist()
+    deltas = np.diff(arr, axis=0).tolist() if n > 1 else []
+    segments = []
+    intra_list = []
+    enc = SacEncoder(w)
+
+    def intra(k):
+        for v in rows[k]:
+            w.write(v, qn)
+
+    def update(k):
+        nonlocal interval, comp_nbits, comp_min, models
+        upd = plan.updates.get(k)
+        if upd is None:
+            w.write(0, 1)
+            return
+        w.write(1, 1)
+        if mode == 1:
+            interval = int(upd.get("interval", interval))
+            _write_interval(w, interval)
+        if "compNbBits" in upd:
+            w.write(1, 1)
+            comp_nbits = int(upd["compNbBits"])
+            _write_comp_nbits(w, comp_nbits)
+        else:
+            w.write(0, 1)
+        if "compMin" in upd:
+            w.write(1, 1)
+            comp_min = [int(x) for x in upd["compMin"]]
+            _write_comp_min(w, comp_min, ctx)
+        else:
+            w.write(0, 1)
+        models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
+
+    def symbols(k):
+        d = deltas[k - 1]
+        size = 1 << comp_nbits
+        out = []
+        for c in range(ncomp):
+            s = d[c] - comp_min[bof[c]]
+            if not 0 <= s < size:
+                raise EncodeError(f"value {k}: delta {d[c]} outside the model range "
+                                  f"{comp_min[bof[c]]}..{comp_min[bof[c]] + size - 1}")
+            out.append(s)
+        return out
+
+    intra(0)
+    if n > 1:
+        enc.start()
+    last_intra = True
+    for k in range(1, n):
+        if mode == 0 or (mode == 1 and k % interval):
+            for c, s in enumerate(symbols(k)):
+                enc.encode(s, models[bof[c]])
+            last_intra = False
+        elif mode == 1:
+            enc.flush()
+            segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END))
+            update(k)
+            intra(k)
+            intra_list.append(k)
+            last_intra = True
+            if k < n - 1:
+                enc.start()
+        else:   # mode 2
+            if k in plan.intra_at:
+                enc.put_bit(1)
+                update(k)
+                intra(k)
+                intra_list.append(k)
+                last_intra = True
+                if k < n - 1:
+                    enc.clear_zero_run_after(0)      # AA start: the decoder's counter restarts
+            else:
+                enc.put_bit(0)
+                enc.start(reset_zero_run=False)
+                for c, s in enumerate(symbols(k)):
+                    enc.encode(s, models[bof[c]])
+                enc.flush(reset_zero_run=False)
+                if k == n - 1:
+                    segments.append(PmfSegment(w.pos, enc.tail_zeros, W_LEAVE))
+                enc.clear_zero_run_after(16)        # cleared after the restart (5.5 quirk)
+                last_intra = False
+    if n > 1 and not last_intra and mode != 2:
+        enc.flush()
+        segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END))
+    return w, segments, intra_list
+
+
+def _auto_plans(arr: np.ndarray, ctx: PmfContext, intra_mode):
+    """Candidate plans in order of preference (bifs.md 5.5 parameter choice)."""
+    n = len(arr)
+    deltas = np.diff(arr, axis=0) if n > 1 else np.zeros((0, ctx.ncomp), dtype=np.int64)
+    cnb, cmin = _params_for(deltas, ctx)
+    plans = []
+    if intra_mode in (None, 0) and cnb <= MAX_COMP_NBITS:
+        plans.append(_Plan(0, cnb, cmin))
+    if intra_mode in (None, 2) or (intra_mode == 0 and not plans):
+        # values whose delta leaves a window of at most 2^13 codes are coded intra
+        if n > 1:
+            cols = _bound_cols(ctx)
+            lo_b, hi_b = [], []
+            for cs in cols:
+                d = deltas[:, cs].ravel()
+                lo, hi = np.percentile(d, [1, 99]).tolist()
+                lo, hi = int(np.floor(lo)), int(np.ceil(hi))
+                if hi - lo > (1 << MAX_COMP_NBITS) - 1:
+                    mid = int(np.median(d))
+                    lo = mid - (1 << (MAX_COMP_NBITS - 1))
+                    hi = lo + (1 << MAX_COMP_NBITS) - 1
+                lo_b.append(lo)
+                hi_b.append(hi)
+            inside = np.ones(n - 1, dtype=bool)
+            for b, cs in enumerate(cols):
+                d = deltas[:, cs]
+                inside &= ((d >= lo_b[b]) & (d <= hi_b[b])).all(axis=1)
+            pred = deltas[inside]
+            cnb2, cmin2 = _params_for(pred, ctx)
+            intra_at = (np.nonzero(~inside)[0] + 1).tolist()
+            if cnb2 <= MAX_COMP_NBITS:
+                plans.append(_Plan(2, cnb2, cmin2, intra_at=intra_at))
+        else:
+            plans.append(_Plan(2, 0, [0] * ctx.nbounds))
+    if intra_mode == 1:
+        raise EncodeError("intraMode 1 needs an explicit intra_interval")
+    return plans
+
+
+def _fits_half(cmin, ctx):
+    half = 1 << ctx.nbits
+    return all(-half <= m < half for m in cmin)
+
+
+def encode_predictive_mf(writer: BitWriter, codes, ctx: PmfContext, intra_mode: int | None = None,
+                         *, intra_interval: int | None = None, intra_at=None, comp_nbits=None,
+                         comp_min=None, updates=None) -> PmfEncodeResult | None:
+    """Write a predictive MF field (everything after ``isPredictive = 1``) from quantised codes.
+
+    ``codes``: n x ncomp ints in 0..2^QNbBits-1 (a flat list for ncomp = 1): the 4.4 codes of a
+    float field, or value - offset of an integer field.
+
+    Parameters: with only ``intra_mode`` (None = choose), the encoder picks compMin (smallest
+    delta per bound) and compNbBits (bit size of the delta range) as in bifs.md 5.5: intraMode
+    0 when every delta fits a model of at most 13 bits, else intraMode 2 with the outlying
+    values coded intra.  Explicit parameters reproduce a given stream: ``comp_nbits``,
+    ``comp_min`` (per bound), ``intra_interval`` (intraMode 1), ``intra_at`` (intraMode 2:
+    indices coded intra), ``updates`` (``{index: {"interval", "compNbBits", "compMin"}}`` or
+    a list of ``[index, {...}]``: ArrayQPUpdates at intra values, a key present = its flag 1).
+    With explicit parameters a value that does not fit raises EncodeError.
+
+    Returns a :class:`PmfEncodeResult` (the bits are appended to ``writer``), or None without
+    writing anything when the field cannot be coded predictively (automatic choice only: no
+    plan fits, or a decoder look-ahead inside the field would trip, bifs.md 5.6): the caller
+    then codes it plainly.  The look-ahead of the field's last segment depends on what follows:
+    check the finished AU with :func:`lookahead_failures` / :func:`padding_fix` using
+    ``result.segments``.
+    """
+    ctx.check()
+    arr = _check_codes(codes, ctx)
+    explicit = comp_nbits is not None or comp_min is not None or intra_at is not None \
+        or updates is not None or intra_interval is not None
+    if isinstance(updates, list):
+        updates = {int(k): v for k, v in updates}
+    if explicit:
+        mode = intra_mode if intra_mode is not None else (1 if intra_interval else
+                                                          2 if intra_at is not None else 0)
+        if comp_nbits is None or comp_min is None:
+            # compute the defaults over the predicted values
+            n = len(arr)
+            if mode == 1:
+                iv = intra_interval
+                pred = [k for k in range(1, n) if k % iv]
+            elif mode == 2:
+                ia = set(intra_at or ())
+                pred = [k for k in range(1, n) if k not in ia]
+            else:
+                pred = list(range(1, n))
+            d = (arr[pred] - arr[[k - 1 for k in pred]]) if pred else np.zeros((0, ctx.ncomp))
+            cnb, cmn = _params_for(np.asarray(d, dtype=np.int64), ctx)
+            comp_nbits = cnb if comp_nbits is None else comp_nbits
+            comp_min = cmn if comp_min is None else comp_min
+        if isinstance(comp_min, int):
+            comp_min = [comp_min] * ctx.nbounds
+        plans = [_Plan(mode, int(comp_nbits), [int(x) for x in comp_min], intra_interval,
+                       intra_at or (), updates)]
+    else:
+        plans = [p for p in _auto_plans(arr, ctx, intra_mode) if _fits_half(p.comp_min, ctx)]
+    for plan in plans:
+        try:
+            w, segs, intra_list = _encode_plan(arr, ctx, plan)
+        except EncodeError:
+            if explicit:
+                raise
+            continue
+        field_end = w.pos
+        inside_bad = [s for s in segs if s.end + (ZMAX - s.tail_zeros) <= field_end
+                      and s.trips(w.bits)]
+        if inside_bad and not explicit:
+            continue
+        base = writer.pos
+        writer.write_bits(w.bits)
+        segs = [PmfSegment(s.end + base, s.tail_zeros, s.window) for s in segs]
+        return PmfEncodeResult(plan.mode, plan.comp_nbits, tuple(plan.comp_min), plan.interval,
+                               intra_list, base, writer.pos, segs)
+    return None
+
+
+# --- glue for fbacodec.bifs.codec ----------------------------------------------------------------
+
+_NCOMP = {"MFFloat": 1, "MFInt32": 1, "MFVec2f": 2, "MFVec3f": 3, "MFColor": 3}
+
+
+def _context_for(state, f, pos=None, what=None, exc=EncodeError):
+    """The PmfContext of field ``f`` under the codec state's active QP, or raise."""
+    ncomp = _NCOMP.get(f.type)
+    if ncomp is None:
+        raise exc(f"{f.name} ({f.type}) cannot be coded predictively", pos, what=what) \
+            if exc is not EncodeError else exc(f"{f.name} ({f.type}) cannot be coded predictively")
+    qi = state._quant_info(f, f.sftype)
+    if qi is None:
+        msg = (f"{f.name}: predictive MF field without an active quantisation category "
+               f"(GPAC fails on it, bifs.md 5.1)")
+        raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+    cat, nbits, bmin, bmax, offset = qi
+    if cat in (13, 14):
+        if f.type != "MFInt32":
+            msg = f"{f.name}: integer category {cat} on {f.type}"
+            raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+        return PmfContext(cat, nbits, 1, int_offset=offset, field_type=f.type)
+    if f.type == "MFInt32":
+        msg = f"{f.name}: float category {cat} on MFInt32"
+        raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+    return PmfContext(cat, nbits, ncomp, bmin=tuple(bmin[:ncomp]), bmax=tuple(bmax[:ncomp]),
+                      field_type=f.type)
+
+
+def decode_field(decoder, r: BitReader, node, f, pos: int) -> list:
+    """Called by ``BifsDecoder`` after an isPredictive bit of 1 (at ``pos``)."""
+    ctx = _context_for(decoder.s, f, pos, r.what, BitstreamError)
+    if ctx.category == 14 and ctx.nbits == 0:
+        pass      # GPAC parses it with QNbBits 0 (the QP14 quirk of 5.1): so do we
+    return decode_predictive_mf(r, ctx)
+
+
+def encode_field(encoder, w: BitWriter, node, f, values) -> bool:
+    """Called by ``BifsEncoder`` for an MF field when predictive coding is on: writes
+    isPredictive = 1 and the field and returns True, or writes nothing and returns False
+    (the field is then coded plainly).  Options from ``encoder.pmf_options``: ``intra_mode``.
+    The AU-level look-ahead check is :func:`lookahead_failures` on ``encoder.pmf_segments``
+    (a list this function appends to) once the AU is finished."""
+    if not values or f.type not in _NCOMP:
+        return False
+    try:
+        ctx = _context_for(encoder.s, f)
+    except EncodeError:
+        return False
+    if ctx.category in (9, 10) or (ctx.category == 14 and ctx.nbits == 0):
+        return False
+    try:
+        if ctx.is_int:
+            codes = Q.int_code_array([int(v) for v in values], ctx.int_offset, ctx.nbits)
+        else:
+            vals = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
+            if vals.shape[1] != ctx.ncomp:
+                return False
+            codes = Q.quantize_array(vals, ctx.bmin, ctx.bmax, ctx.nbits)
+    except (EncodeError, ValueError, TypeError):
+        return False
+    opts = getattr(encoder, "pmf_options", {}) or {}
+    tmp = BitWriter()
+    res = encode_predictive_mf(tmp, codes, ctx, opts.get("intra_mode"))
+    if res is None:
+        return False
+    base = w.pos + 1
+    w.write(1, 1)                                   # isPredictive
+    w.write_bits(tmp.bits)
+    segs = getattr(encoder, "pmf_segments", None)
+    if segs is None:
+        segs = []
+        try:
+            encoder.pmf_segments = segs
+        except AttributeError:
+            segs = None
+    if segs is not None:
+        segs.extend(PmfSegment(s.end + base, s.tail_zeros, s.window) for s in res.segments)
+    return True

@@ -436,6 +436,10 @@ def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, r
             click.echo(f"fbacodec: target {kbps:g} kbit/s, got {report.get('kbps', 0):.3f} "
                        f"kbit/s ({'met' if report.get('kbps_met') else 'NOT met'}; {qtext})",
                        err=True)
+        if report.get("clamps"):
+            click.echo(f"fbacodec: warning: {report['clamps']} value(s) lie beyond the largest "
+                       f"magnitude the FBA syntax can carry (1860 x the parameter's step size "
+                       f"at fap_quant/bap_quant 1) and were clamped to it", err=True)
         if verbose:
             click.echo(f"fbacodec: wrote {output}: {summary}", err=True)
 

@@ -448,3 +448,19 @@ def test_scene_inputs_go_to_the_bifs_tool(tmp_path, monkeypatch):
     res = assert_ok(run("encode", sj, "-o", tmp_path / "s.bifs", "--json"))
     assert json.loads(res.stdout) == {"ok": 1}
     assert calls == [("scene", str(tmp_path / "s.bifs"))]
+
+
+def test_clamped_values_are_reported(tmp_path):
+    mask = ["0"] * 68
+    mask[18] = "1"                          # close_t_l_eyelid: QP 1, largest level 1860
+    src = tmp_path / "big.fap"
+    src.write_text("2.1 big 25 2\n" + (" ".join(mask) + "\n{n} 5000\n") .format(n=0)
+                   + " ".join(mask) + "\n1 5000\n")
+    res = assert_ok(run("encode", src, "-o", tmp_path / "big.fba"))
+    lines = res.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fbacodec: warning: 2 value(s)")
+    assert "clamped" in lines[0]
+    dec = decode_fba((tmp_path / "big.fba").read_bytes()).animation.face
+    assert dec.values[:, 18].tolist() == [1860, 1860]
+    src.write_text(src.read_text().replace("5000", "1860"))
+    assert not assert_ok(run("encode", src, "-o", tmp_path / "ok.fba")).stderr

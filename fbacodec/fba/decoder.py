@@ -26,7 +26,7 @@ from bitarray.util import ba2int
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
 from ..entropy.sac import Model, SacDecoder
-from ..errors import BitstreamError, FormatWarning, UnsupportedError
+from ..errors import BitstreamError, EndOfStreamError, FormatWarning, UnsupportedError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
@@ -73,7 +73,7 @@ class _Part:
 
     __slots__ = ("layout", "seen", "mask", "active", "quant", "steps", "imin", "imax", "pmin",
                  "pmax", "inter_models", "prev", "coding_type", "defaults_applied", "group_of",
-                 "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "lowactive")
+                 "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "visage_defaults")
 
     def __init__(self, layout):
         n = layout.nparams
@@ -98,6 +98,7 @@ class _Part:
         self.ve_flags = [0, 0, 0]          # viseme_def, init_face, expression_def
         self.vis_on = False
         self.exp_on = False
+        self.visage_defaults = False
 
 
 def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_step: str,
@@ -120,7 +121,8 @@ def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_st
     if is_face:
         scaler = Qm.range_scaler(q)
         part.steps = Qm.fap_steps(q)
-        if not part.defaults_applied:
+        if not part.defaults_applied or (part.visage_defaults and part.imax[3] == 0
+                                         and part.imin[3] == 0):
             for i in range(2, NUM_FAPS):
                 ti, tp = Qm.FAP_DEFAULT_T[i]
                 part.imax[i] = Qm.range_from_t(ti, scaler)
@@ -159,11 +161,15 @@ def _ve_ranges(B):
     return R
 
 
-def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active") -> FbaDecoded:
+def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active",
+               default_ranges: str = "first_intra") -> FbaDecoded:
     """Decode an FBA elementary stream (see the module docstring).
 
     ``bap_step_table`` selects the BQP table (§7.3; not signalled in the stream).  ``strict``
-    turns repairable oddities (wrong marker bits, non-zero trailing data) into errors."""
+    turns repairable oddities (wrong marker bits, non-zero trailing data) into errors.
+    ``default_ranges``: when the §6.3 default FAP ranges are installed — ``"first_intra"`` (§8,
+    the default) or ``"visage"`` (whenever lower_t_midlip's intra range is 0/0, as the visage
+    decoder does; notes item 4 — for interoperability checks)."""
     r = BitReader(data, what="FBA stream")
     total_bits = r.end
     container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
@@ -176,7 +182,10 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     if bap_step_table not in Qm.BAP_STEP_TABLES:
         raise ValueError(f"bap_step_table must be 'active' or 'standard'")
     bap_table = bap_step_table
+    if default_ranges not in ("first_intra", "visage"):
+        raise ValueError("default_ranges must be 'first_intra' or 'visage'")
     face = _Part(FAP_LAYOUT)
+    face.visage_defaults = default_ranges == "visage"
     body = _Part(BAP_LAYOUT)
     sac = SacDecoder(r, past_end="error")
     planes: list[PlaneInfo] = []
@@ -266,6 +275,11 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
             container["padding"] += rest
             break
         # otherwise the next plane follows directly
+    if not container["end_code"]:
+        if strict:
+            raise r.error("no end code 0x000001B1 (truncated stream?)", cls=EndOfStreamError)
+        warnings.warn(f"FBA stream: no end code 0x000001B1 after {len(planes)} planes "
+                      "(the stream may be truncated)", FormatWarning, stacklevel=2)
     # trailing bytes after the end code
     if r.pos < r.end:
         container["padding"] += r.end - r.pos
@@ -276,6 +290,16 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     fr = frame_rate if frame_rate is not None else _DEFAULT_FRAME_RATE
     anim = _build_animation(face_rows, body_rows, repeats, fr)
     return FbaDecoded(anim, planes, container, fr, total_bits)
+
+
+def _end_segment(r, sac) -> None:
+    """Close a segment (robust 14-bit rewind).  A conforming stream has at least the stuffing
+    and the 32-bit end code after every segment, so a look-ahead that ran past the end of the data
+    means the stream was cut: the substituted zeros could have changed the last symbols."""
+    sac.end_segment()
+    if sac.skip:
+        raise EndOfStreamError("truncated: arithmetic-coded segment too close to the end of the "
+                               "data (look-ahead past the end)", r.end, what=r.what)
 
 
 # -- face ------------------------------------------------------------------------------------
@@ -309,7 +333,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
             else:
                 s = sac.decode(ve_models[k]) - R[k]
                 ve[k] = ve[k] + (s if k != 2 else Qm.dequant(s, fq))
-        sac.end_segment()
+        _end_segment(r, sac)
         part.ve_flags[0] = r.read_bit("viseme_def")
         group_bits[1] += r.pos - p0
     if part.exp_on:
@@ -323,7 +347,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
             else:
                 s = sac.decode(ve_models[k]) - R[k]
                 ve[k] = ve[k] + (Qm.dequant(s, fq) if quantised else s)
-        sac.end_segment()
+        _end_segment(r, sac)
         part.ve_flags[1] = r.read_bit("init_face")
         part.ve_flags[2] = r.read_bit("expression_def")
         group_bits[1] += r.pos - p0
@@ -384,7 +408,7 @@ def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
             f = sac.fetched
             group_bits[g] += f - f_last
             f_last = f
-    sac.end_segment()
+    _end_segment(r, sac)
     used = (f_last - 16) if active else 0
     group_bits[g] += (r.pos - p0) - used
 

@@ -464,8 +464,12 @@ def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, r
               show_default=True, help="Dialect of the .bap written beside a .fap output.")
 @click.option("--strict", is_flag=True,
               help="Treat recoverable stream oddities (wrong marker bits...) as errors.")
+@click.option("--bap-steps", type=click.Choice(["active", "standard"]), default="active",
+              show_default=True, help="BAP step table the stream was encoded with (it is not "
+                                      "signalled in the stream).")
 @INPUT_FORMAT
-def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, input_format):
+def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, bap_steps,
+           input_format):
     """Decode an FBA stream into animation frames.
 
     The output format comes from the extension of -o (.fap, .bap, .json) or --format.  A stream
@@ -504,7 +508,7 @@ def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, i
                                    "fap, bap or json")
         _check_dialect(fmt, dialect)
         from .fba import decode_fba
-        anim = decode_fba(inp.data, strict=strict).animation
+        anim = decode_fba(inp.data, strict=strict, bap_step_table=bap_steps).animation
         outputs = _decoded_outputs(anim, fmt, output, dialect, bap_out, fap_out, bap_dialect)
         _write_outputs(outputs)
         for path, _ in outputs[1:]:

@@ -102,8 +102,9 @@ def test_quantiser_options_reach_the_stream(q, tmp_path):
     check_track(read_fap(ANGER), dec.animation.face, fap_steps(q), ve_quant=q)
     bap = REALDATA / "bap" / "vreng_epfl_u_sad_v31.bap"
     assert_ok(run("encode", bap, "-o", fba, "--bap-quant", q, "--bap-steps", "standard"))
-    check_track(read_bap(bap), decode_fba(fba.read_bytes(), bap_step_table="standard")
-                .animation.body, bap_steps(q, "standard"))
+    out = tmp_path / "q.bap"
+    assert_ok(run("decode", fba, "-o", out, "--bap-steps", "standard"))
+    check_track(read_bap(bap), read_bap(out), bap_steps(q, "standard"))
 
 
 @needs_realdata

@@ -133,8 +133,9 @@ def _f32(a) -> np.ndarray:
 
 
 def _vec_list(a) -> list[tuple[float, ...]]:
-    """float32 array (n, k) -> list of tuples of Python floats (exact float32 values)."""
-    return [tuple(row) for row in _f32(a).astype(np.float64).tolist()]
+    """float32 array (n, k) -> list of tuples of Python floats (exact float32 values; -0.0 is
+    written as 0.0, as an author would)."""
+    return [tuple(row) for row in (_f32(a) + np.float32(0.0)).astype(np.float64).tolist()]
 
 
 def _normalise(v) -> np.ndarray:

@@ -330,7 +330,8 @@ def format_bifs_stats(st: dict, name: str = "stream") -> str:
         lines.append("")
         lines.append(f"{'access unit':<14}{'time':>10}{'bits':>12}  commands")
         for r in aus[:20]:
-            cmds = ", ".join(r["commands"][:4]) + (", ..." if len(r["commands"]) > 4 else "")
+            names = r.get("commands", [])
+            cmds = ", ".join(names[:4]) + (", ..." if len(names) > 4 else "")
             lines.append(f"  {r['index']:<12}{r['time']:>10}{r['bits']:>12,}  {cmds}")
         if len(aus) > 20:
             lines.append(f"  ({len(aus) - 20} more)")

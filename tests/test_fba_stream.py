@@ -465,3 +465,33 @@ def test_bit_flips_never_crash(d):
 
 
 _STREAM = _demo_stream()
+
+
+@pytest.mark.skipif(not (REALDATA / "fap" / "vreng_eyes_v20.fap").exists(),
+                    reason="real data not found")
+def test_note1_zero_run_across_a_segment_boundary():
+    # vreng eyes at fap_quant 1: the FAP segment of the plane at frame 26 ends in 15 zeros (a
+    # long-pending flush); a BAP segment whose first symbol is the bottom of a 1861-symbol
+    # alphabet follows with 11 zeros.  The 14-bit look-ahead of the FAP segment thus runs into a
+    # zero run of 26 > 22: a decoder that treats the look-ahead as stuffed data fails here; the
+    # robust rewind (land after the (N-14)-th bit) decodes it.
+    from fbacodec.formats.fapfile import read_fap
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        face = read_fap(REALDATA / "fap" / "vreng_eyes_v20.fap")
+    body = BapTrack.empty(face.nframes, face.frame_rate)
+    body.frame_numbers = face.frame_numbers.copy()
+    body.mask[:, 186] = True                          # extension BAP 187, BQP 1
+    rel = face.frame_numbers - face.frame_numbers[0]
+    body.values[rel >= 26, 186] = 1860
+    enc = encode_fba(Animation(face=face, body=body))
+    dec = decode_fba(enc.data)
+    p = next(p for p in dec.planes if p.frame == 26)
+    fap_bits = sum(v for k, v in p.bits.items() if k.startswith("fap_"))
+    boundary = p.start_bit + p.bits["header"] + fap_bits
+    bits = bitarray(endian="big")
+    bits.frombytes(enc.data)
+    s = bits.to01()
+    assert s[boundary - 15:boundary + 11] == "0" * 26 and s[boundary - 16] == "1"
+    check_track(face, dec.animation.face, fap_steps(1))
+    check_track(body, dec.animation.body, bap_steps(1))

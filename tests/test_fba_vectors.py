@@ -1,0 +1,56 @@
+"""The FBA stream vectors of testvectors/fba/ (written by scripts/make_fba_vectors.py):
+each stream decodes to its expected decode, and each source re-encodes to the same bytes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba
+from fbacodec.formats.framesjson import parse_frames_json
+
+VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "fba"
+MANIFEST = json.loads((VECTORS / "manifest.json").read_text())["vectors"]
+
+
+def _same(a, b):
+    assert (a.face is None) == (b.face is None) and (a.body is None) == (b.body is None)
+    if a.face is not None:
+        assert a.face.equals(b.face)
+        assert a.face.frame_rate == pytest.approx(b.face.frame_rate)
+    if a.body is not None:
+        assert a.body.equals(b.body)
+
+
+def test_the_vector_set_covers_the_features():
+    names = {v["name"] for v in MANIFEST}
+    assert {"face", "body", "both", "both_intra_period", "skip_frames", "visemes",
+            "mask_change", "face_default_ranges"} <= names
+    skip = next(v for v in MANIFEST if v["name"] == "skip_frames")
+    assert any(p[2] > 0 for p in skip["planes"])
+    periodic = next(v for v in MANIFEST if v["name"] == "both_intra_period")
+    assert sum(p[1] for p in periodic["planes"]) == 5
+    masks = next(v for v in MANIFEST if v["name"] == "mask_change")
+    assert sum(p[1] for p in masks["planes"]) >= 4     # start, 2 mask changes, wrap (forced)
+
+
+@pytest.mark.parametrize("vec", MANIFEST, ids=lambda v: v["name"])
+def test_vector_decodes_to_expected(vec):
+    name = vec["name"]
+    data = (VECTORS / f"{name}.fba").read_bytes()
+    assert len(data) == vec["bytes"]
+    dec = decode_fba(data, bap_step_table=vec["options"]["bap_step_table"])
+    expected = parse_frames_json((VECTORS / f"{name}.decoded.json").read_text())
+    _same(dec.animation, expected)
+    assert [[p.frame, int(p.is_intra), p.skip, p.end_bit - p.start_bit]
+            for p in dec.planes] == vec["planes"]
+
+
+@pytest.mark.parametrize("vec", MANIFEST, ids=lambda v: v["name"])
+def test_vector_source_reencodes_byte_identical(vec):
+    name = vec["name"]
+    src = parse_frames_json((VECTORS / f"{name}.source.json").read_text())
+    enc = encode_fba(src, FbaEncoderOptions(**vec["options"]))
+    assert enc.data == (VECTORS / f"{name}.fba").read_bytes()

@@ -1035,9 +1035,10 @@ class BifsEncoder:
         elif isinstance(cmd, NodeReplace):
             w.write(2, 2)
             w.write(0, 2)
-            self._node_ref(w, cmd.node, "NodeReplace")
-            if cmd.new is None or cmd.new.node_id != cmd.node:
+            old = self._node_ref(w, cmd.node, "NodeReplace")
+            if cmd.new is not old:
                 self.s.nodes.pop(cmd.node, None)
+                self.written.discard(cmd.node)
             self._sfnode(w, cmd.new, "SFWorldNode", 0)
         elif isinstance(cmd, FieldReplace):
             w.write(2, 2)

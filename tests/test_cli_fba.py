@@ -270,17 +270,17 @@ def read_fap_text(text):
     return parse_fap(text, "<stdout>")
 
 
-@needs_realdata
-def test_as_a_process(tmp_path):
+def test_as_a_process(tmp_path, face_body):
     """``python -m fbacodec``: pipes, exit statuses and stderr of a real process."""
     cmd = [sys.executable, "-m", "fbacodec"]
-    enc = subprocess.run(cmd + ["encode", "-", "-o", "-"], input=ANGER.read_bytes(),
+    src = face_body / "face.fap"
+    enc = subprocess.run(cmd + ["encode", "-", "-o", "-"], input=src.read_bytes(),
                          capture_output=True, timeout=60)
     assert enc.returncode == 0, enc.stderr
     dec = subprocess.run(cmd + ["decode", "-", "-o", str(tmp_path / "a.fap")], input=enc.stdout,
                          capture_output=True, timeout=60)
     assert dec.returncode == 0, dec.stderr
-    check_track(read_fap(ANGER), read_fap(tmp_path / "a.fap"), fap_steps(1), ve_quant=1)
+    check_track(read_fap(src), read_fap(tmp_path / "a.fap"), fap_steps(1), ve_quant=1)
     bad = subprocess.run(cmd + ["decode", "-", "-o", str(tmp_path / "b.fap")],
                          input=enc.stdout[:len(enc.stdout) // 2], capture_output=True, timeout=60)
     assert bad.returncode == 1

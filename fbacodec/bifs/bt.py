@@ -34,7 +34,8 @@ Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 ==============================================  ==========================================
 
 Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
-``"od:N"`` is an object-descriptor reference (:class:`ODUrl`), any other string a URL.
+``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
+URL (so a URL string of the form ``od:N`` cannot be expressed).
 PROTO / EXTERNPROTO are rejected ("PROTO not supported").
 
 The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` (nested dicts with
@@ -88,8 +89,11 @@ def format_float32(v: float) -> str:
         raise EncodeError(f"cannot write {v!r} as a BIFS float")
     for p in range(1, 10):
         s = "%.*g" % (p, f)
-        if to_float32(float(s)) == f:
-            return s
+        try:
+            if to_float32(float(s)) == f:
+                return s
+        except OverflowError:       # a short rounding of a value near FLT_MAX overflows
+            continue
     return "%.9g" % f        # not reached: 9 digits always identify a float32
 
 
@@ -233,8 +237,9 @@ def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int],
         out: dict[str, int] = {}
         taken: dict[int, str] = {}
 
-        def take(name: str, num: int, tok: _Tok | None) -> None:
-            if num in taken and taken[num] != name:
+        def take(name: str, num: int, tok: _Tok | None, pragma: bool = False) -> None:
+            # the pragma may give one ID to several names (a node replaced by a new DEF)
+            if num in taken and taken[num] != name and not pragma:
                 raise ParseError(f"{what} names {taken[num]!r} and {name!r} both want ID {num}",
                                  source=source, line=tok.line if tok else None,
                                  column=tok.col if tok else None)
@@ -243,7 +248,7 @@ def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int],
 
         for t in names:
             if t.text in fixed:
-                take(t.text, fixed[t.text], t)
+                take(t.text, fixed[t.text], t, pragma=True)
         for t in names:
             m = auto.match(t.text)
             if t.text not in out and m:
@@ -333,9 +338,9 @@ class _Parser:
         if t.kind != "num":
             raise self.expected(f"a number ({what})")
         self.next()
-        if _INT.match(t.text):
+        if _INT.match(t.text) and "x" in t.text.lower():
             return float(_parse_int_text(t.text))
-        return float(t.text)
+        return float(t.text)             # keeps the sign of "-0"
 
     def float32(self, what: str) -> float:
         t = self.peek()
@@ -390,7 +395,7 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a URL string or OD ID ({what})")
             self.next()
-            if t.text[:3].lower() == "od:":
+            if t.text[:3].lower() == "od:" and t.text[3:].strip().isdigit():
                 return ODUrl(self._od_id(t, t.text[3:], what, consumed=True))
             return t.text
         if ftype == "SFImage":
@@ -832,7 +837,6 @@ class _Parser:
     def insert(self, cmds: list, append: bool) -> None:
         if not append and (self.is_word("ROUTE") or (self.is_word("DEF") and
                                                       self.is_word("ROUTE", 2))):
-            self.next()
             cmds.append(RouteInsert(self.route_statement()))
             return
         at = False
@@ -1293,7 +1297,8 @@ def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]
         elif isinstance(c, IndexedValueInsert):
             _collect_value(c.value, collect)
             tgt = f"{w.name_of(c.node)}.{c.field}"
-            pre = f"APPEND TO {tgt} " if c.position == -1 else f"INSERT {tgt}[{c.position}] "
+            # "APPEND TO X.children" is a NodeInsert: an indexed insert appends without TO
+            pre = f"APPEND {tgt} " if c.position == -1 else f"INSERT {tgt}[{c.position}] "
             w.value_for(c.node, c.field, c.value, 1, pre, types, indexed=True)
         elif isinstance(c, IndexedValueReplace):
             _collect_value(c.value, collect)

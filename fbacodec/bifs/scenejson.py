@@ -1,0 +1,547 @@
+"""Scene JSON: a documented, lossless JSON form of a BIFS stream (``docs/scene-json.md``).
+
+``scene_to_json(stream)`` gives a plain dict (``json.dumps``-ready) with ``"format":
+"fbacodec-scene"``, ``"version": 1``; ``scene_from_json(obj)`` reads it back.  Field values keep
+their BIFS types: float fields (SFFloat and vector components) are written as the shortest
+decimal that reads back to the same float32 and are rounded to float32 when read (BIFS stores
+floats as float32); SFTime is float64, written exactly.  Malformed input -> ParseError naming the
+JSON path of the problem (``$.access_units[0].commands[1].node.fields.point[3]``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..errors import EncodeError, ParseError
+from . import nodetables as nt
+from .bt import format_float32, to_float32
+from .compare import diff, scenes_equal          # re-exported for convenience
+from .scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
+                    IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
+                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
+                    NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
+                    SceneReplace, SFImage)
+
+__all__ = ["FORMAT", "VERSION", "scene_to_json", "scene_from_json", "diff", "scenes_equal"]
+
+FORMAT = "fbacodec-scene"
+VERSION = 1
+MAX_DEPTH = 200
+
+_CONFIG_KEYS = {        # JSON key -> (BifsConfig attribute, type)
+    "version": ("version", int), "nodeIDbits": ("node_id_bits", int),
+    "routeIDbits": ("route_id_bits", int), "protoIDbits": ("proto_id_bits", int),
+    "use3DMeshCoding": ("use_3d_mesh_coding", bool),
+    "usePredictiveMFField": ("use_predictive_mf_field", bool),
+    "isCommandStream": ("is_command_stream", bool), "pixelMetric": ("pixel_metric", bool),
+    "pixelWidth": ("pixel_width", int), "pixelHeight": ("pixel_height", int),
+    "randomAccess": ("random_access", bool), "animNodeIDs": ("anim_node_ids", list),
+}
+
+
+# --- to JSON -----------------------------------------------------------------------------------
+
+def _f32(v: float) -> float:
+    f = to_float32(float(v))
+    if math.isnan(f) or math.isinf(f):
+        raise EncodeError(f"cannot write {v!r} as a BIFS float")
+    return float(format_float32(f))
+
+
+class _Out:
+    def __init__(self):
+        self.written: set[int] = set()     # id() of DEF'd nodes already written (-> USE)
+        self.types: dict[int, str] = {}    # node ID -> node type, for typed command values
+
+    def node(self, n: Node | None) -> Any:
+        if n is None:
+            return None
+        if n.node_id is not None and id(n) in self.written:
+            return {"USE": n.name if n.name else n.node_id}
+        if not nt.is_known_node(n.type):
+            raise EncodeError(f"unknown node type {n.type!r}")
+        out: dict[str, Any] = {"node": n.type}
+        if n.node_id is not None:
+            out["id"] = n.node_id
+            if n.name:
+                out["DEF"] = n.name
+            self.written.add(id(n))
+            self.types[n.node_id] = n.type
+        nd = nt.node_def(n.type)
+        fields = {}
+        for k, v in n.fields.items():
+            if not nd.has_field(k):
+                raise EncodeError(f"node {n.type} has no field {k!r}")
+            fields[k] = self.value(nd.field(k).type, v)
+        out["fields"] = fields
+        return out
+
+    def value(self, ftype: str, v: Any) -> Any:
+        if ftype.startswith("MF"):
+            sft = nt.sf_type(ftype)
+            return [self.value(sft, x) for x in v]
+        if ftype == "SFNode":
+            return self.node(v)
+        if ftype == "SFBool":
+            return bool(v)
+        if ftype == "SFInt32":
+            return int(v)
+        if ftype == "SFFloat":
+            return _f32(v)
+        if ftype == "SFTime":
+            return float(v)
+        if ftype in nt.NCOMP:
+            return [_f32(x) for x in v]
+        if ftype == "SFString":
+            return str(v)
+        if ftype == "SFURL":
+            return {"od": v.od_id} if isinstance(v, ODUrl) else str(v)
+        if ftype == "SFImage":
+            return {"width": v.width, "height": v.height, "components": v.components,
+                    "pixels": v.pixels.hex()}
+        raise EncodeError(f"cannot write a {ftype} value")
+
+    def field_value(self, node_id: int, fname: str, v: Any, indexed: bool = False) -> Any:
+        t = self.types.get(node_id)
+        if t is None:
+            raise EncodeError(f"command on node ID {node_id}, which the stream never defines")
+        nd = nt.node_def(t)
+        if not nd.has_field(fname):
+            raise EncodeError(f"node {t} has no field {fname!r}")
+        ftype = nd.field(fname).type
+        return self.value(nt.sf_type(ftype) if indexed else ftype, v)
+
+    def route(self, r: Route) -> dict:
+        out: dict[str, Any] = {}
+        if r.route_id is not None:
+            out["id"] = r.route_id
+        if r.name:
+            out["DEF"] = r.name
+        out.update(out_node=r.out_node, out_field=r.out_field, in_node=r.in_node,
+                   in_field=r.in_field)
+        return out
+
+    def command(self, c: Any) -> dict:
+        name = type(c).__name__
+        o: dict[str, Any] = {"command": name}
+        if isinstance(c, SceneReplace):
+            self.written = set()
+            o["root"] = self.node(c.root)
+            o["routes"] = [self.route(r) for r in c.routes]
+            o["use_names"] = bool(c.use_names)
+        elif isinstance(c, NodeInsert):
+            o.update(target=c.target, position=c.position, node=self.node(c.node))
+        elif isinstance(c, (NodeDelete, NodeDeleteEx)):
+            o["node"] = c.node
+        elif isinstance(c, NodeReplace):
+            o.update(node=c.node, new=self.node(c.new))
+        elif isinstance(c, FieldReplace):
+            o.update(node=c.node, field=c.field, value=self.field_value(c.node, c.field, c.value))
+        elif isinstance(c, (IndexedValueInsert, IndexedValueReplace)):
+            o.update(node=c.node, field=c.field, position=c.position,
+                     value=self.field_value(c.node, c.field, c.value, indexed=True))
+        elif isinstance(c, IndexedValueDelete):
+            o.update(node=c.node, field=c.field, position=c.position)
+        elif isinstance(c, RouteInsert):
+            o["route"] = self.route(c.route)
+        elif isinstance(c, RouteDelete):
+            o["route_id"] = c.route_id
+        elif isinstance(c, RouteReplace):
+            o.update(route_id=c.route_id, out_node=c.out_node, out_field=c.out_field,
+                     in_node=c.in_node, in_field=c.in_field)
+        elif isinstance(c, MultipleReplace):
+            o.update(node=c.node, values={k: self.field_value(c.node, k, v)
+                                          for k, v in c.values.items()})
+        elif isinstance(c, MultipleIndexedReplace):
+            o.update(node=c.node, field=c.field,
+                     values=[[int(p), self.field_value(c.node, c.field, v, indexed=True)]
+                             for p, v in c.values.items()])
+        elif isinstance(c, GlobalQuantizer):
+            o["node"] = self.node(c.node)
+        else:
+            raise EncodeError(f"unknown command {name}")
+        return o
+
+
+def config_to_json(cfg: BifsConfig) -> dict:
+    return {k: (list(getattr(cfg, a)) if t is list else getattr(cfg, a))
+            for k, (a, t) in _CONFIG_KEYS.items()}
+
+
+def scene_to_json(stream: BifsStream, config: BifsConfig | None = None) -> dict:
+    """The stream as a scene-JSON dict.  ``config`` overrides ``stream.config``."""
+    out = _Out()
+    cfg = config if config is not None else stream.config
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "config": config_to_json(cfg) if cfg is not None else None,
+        "timescale": stream.timescale,
+        "access_units": [{"time": au.time, "is_rap": bool(au.is_rap),
+                          "commands": [out.command(c) for c in au.commands]}
+                         for au in stream.access_units],
+    }
+
+
+# --- from JSON ---------------------------------------------------------------------------------
+
+class _In:
+    def __init__(self):
+        self.by_name: dict[str, Node] = {}
+        self.by_id: dict[int, Node] = {}
+        self.types: dict[int, str] = {}
+        self.depth = 0
+
+    @staticmethod
+    def err(path: str, msg: str) -> ParseError:
+        return ParseError(f"{path}: {msg}", source="scene JSON")
+
+    def obj(self, v: Any, path: str, what: str) -> dict:
+        if not isinstance(v, dict):
+            raise self.err(path, f"expected an object ({what}), found {_jtype(v)}")
+        return v
+
+    def get(self, d: dict, key: str, path: str, kind: Any, what: str, default: Any = ...) -> Any:
+        if key not in d:
+            if default is not ...:
+                return default
+            raise self.err(path, f"missing key {key!r} ({what})")
+        v = d[key]
+        ok = _is(v, kind)
+        if not ok:
+            raise self.err(f"{path}.{key}", f"expected {_kname(kind)} ({what}), found {_jtype(v)}")
+        return v
+
+    def int_(self, v: Any, path: str, what: str, lo: int | None = None,
+             hi: int | None = None) -> int:
+        if not _is(v, int):
+            raise self.err(path, f"expected an integer ({what}), found {_jtype(v)}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise self.err(path, f"{v} out of range {lo}..{hi} ({what})")
+        return v
+
+    def num(self, v: Any, path: str, what: str) -> float:
+        if not _is(v, float):
+            raise self.err(path, f"expected a number ({what}), found {_jtype(v)}")
+        return float(v)
+
+    def f32(self, v: Any, path: str, what: str) -> float:
+        x = self.num(v, path, what)
+        try:
+            return to_float32(x)
+        except OverflowError:
+            raise self.err(path, f"{x!r} is out of float32 range ({what})") from None
+
+    def node(self, v: Any, path: str, ndt: str | None) -> Node | None:
+        if v is None:
+            return None
+        d = self.obj(v, path, "a node, a USE or null")
+        if "USE" in d:
+            ref = d["USE"]
+            if len(d) != 1:
+                raise self.err(path, "a USE object has no other keys")
+            if _is(ref, str):
+                n = self.by_name.get(ref)
+            elif _is(ref, int):
+                n = self.by_id.get(ref)
+            else:
+                raise self.err(f"{path}.USE", f"expected a DEF name or node ID, found "
+                                              f"{_jtype(ref)}")
+            if n is None:
+                raise self.err(f"{path}.USE", f"USE of undefined node {ref!r}")
+            if not _in_ndt(n.type, ndt):
+                raise self.err(f"{path}.USE", f"node {n.type} is not valid here (expects {ndt})")
+            return n
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise self.err(path, f"nodes nested deeper than {MAX_DEPTH}")
+        unknown = set(d) - {"node", "id", "DEF", "fields"}
+        if unknown:
+            raise self.err(path, f"unknown key(s) {sorted(unknown)} in a node")
+        t = self.get(d, "node", path, str, "the node type")
+        if not nt.is_known_node(t):
+            raise self.err(f"{path}.node", f"unknown node type {t!r}")
+        if not _in_ndt(t, ndt):
+            raise self.err(f"{path}.node", f"node {t} is not valid here (expects {ndt})")
+        n = Node(t)
+        if "id" in d:
+            n.node_id = self.int_(d["id"], f"{path}.id", "node ID", 1, (1 << 31) - 1)
+        if "DEF" in d:
+            n.name = self.get(d, "DEF", path, str, "DEF name")
+            if n.node_id is None:
+                raise self.err(path, "a DEF name needs an \"id\"")
+        nd = nt.node_def(t)
+        fields = self.get(d, "fields", path, dict, "the node's fields", {})
+        for k, fv in fields.items():
+            fp = f"{path}.fields.{k}"
+            if not nd.has_field(k):
+                raise self.err(fp, f"unknown field {k!r} of node {t}")
+            fd = nd.field(k)
+            n.fields[k] = self.value(fd.type, fv, fp, fd.ndt)
+        self.depth -= 1
+        if n.node_id is not None:
+            self.by_id[n.node_id] = n
+            self.types[n.node_id] = t
+            if n.name:
+                self.by_name[n.name] = n
+        return n
+
+    def value(self, ftype: str, v: Any, path: str, ndt: str | None = None) -> Any:
+        if ftype.startswith("MF"):
+            if not isinstance(v, list):
+                raise self.err(path, f"expected an array ({ftype}), found {_jtype(v)}")
+            sft = nt.sf_type(ftype)
+            out = []
+            for i, x in enumerate(v):
+                if ftype == "MFNode" and x is None:
+                    raise self.err(f"{path}[{i}]", "null is not allowed in an MFNode array")
+                out.append(self.value(sft, x, f"{path}[{i}]", ndt))
+            return out
+        if ftype == "SFNode":
+            return self.node(v, path, ndt)
+        if ftype == "SFBool":
+            if not isinstance(v, bool):
+                raise self.err(path, f"expected true or false, found {_jtype(v)}")
+            return v
+        if ftype == "SFInt32":
+            return self.int_(v, path, "SFInt32", -(1 << 31), (1 << 31) - 1)
+        if ftype == "SFFloat":
+            return self.f32(v, path, "SFFloat")
+        if ftype == "SFTime":
+            return self.num(v, path, "SFTime")
+        if ftype in nt.NCOMP:
+            n = nt.NCOMP[ftype]
+            if not isinstance(v, list) or len(v) != n:
+                raise self.err(path, f"expected an array of {n} numbers ({ftype}), found "
+                                     f"{_jtype(v)}" + (f" of {len(v)}" if isinstance(v, list)
+                                                       else ""))
+            return tuple(self.f32(x, f"{path}[{i}]", ftype) for i, x in enumerate(v))
+        if ftype == "SFString":
+            if not isinstance(v, str):
+                raise self.err(path, f"expected a string, found {_jtype(v)}")
+            return v
+        if ftype == "SFURL":
+            if isinstance(v, str):
+                return v
+            d = self.obj(v, path, "a URL string or {\"od\": id}")
+            if set(d) != {"od"}:
+                raise self.err(path, "an OD URL is {\"od\": <id>}")
+            return ODUrl(self.int_(d["od"], f"{path}.od", "OD ID", 0, 1023))
+        if ftype == "SFImage":
+            d = self.obj(v, path, "an SFImage")
+            w = self.int_(self.get(d, "width", path, int, "SFImage width"), f"{path}.width",
+                          "width", 0, 4095)
+            h = self.int_(self.get(d, "height", path, int, "SFImage height"), f"{path}.height",
+                          "height", 0, 4095)
+            c = self.int_(self.get(d, "components", path, int, "SFImage components"),
+                          f"{path}.components", "components", 1, 4)
+            px = self.get(d, "pixels", path, str, "SFImage pixels as hex")
+            try:
+                data = bytes.fromhex(px)
+            except ValueError:
+                raise self.err(f"{path}.pixels", "bad hex string") from None
+            if len(data) != w * h * c:
+                raise self.err(f"{path}.pixels", f"{len(data)} bytes, expected {w}*{h}*{c} = "
+                                                 f"{w * h * c}")
+            return SFImage(w, h, c, data)
+        raise self.err(path, f"field type {ftype} is not supported")
+
+    def ref(self, d: dict, key: str, path: str) -> int:
+        v = self.get(d, key, path, (int, str), "a node ID or DEF name")
+        if isinstance(v, str):
+            n = self.by_name.get(v)
+            if n is None:
+                raise self.err(f"{path}.{key}", f"undefined node name {v!r}")
+            return n.node_id
+        return self.int_(v, f"{path}.{key}", "node ID", 1, (1 << 31) - 1)
+
+    def fdef(self, node_id: int, fname: Any, path: str) -> nt.FieldDef:
+        t = self.types.get(node_id)
+        if t is None:
+            raise self.err(path, f"node ID {node_id} is not defined before this command, its type "
+                                 f"is unknown")
+        if not isinstance(fname, str) or not nt.node_def(t).has_field(fname):
+            raise self.err(f"{path}.field", f"unknown field {fname!r} of node {t}")
+        return nt.node_def(t).field(fname)
+
+    def route(self, v: Any, path: str) -> Route:
+        d = self.obj(v, path, "a route")
+        r = Route(self.ref(d, "out_node", path), self.get(d, "out_field", path, str, "field name"),
+                  self.ref(d, "in_node", path), self.get(d, "in_field", path, str, "field name"))
+        if "id" in d:
+            r.route_id = self.int_(d["id"], f"{path}.id", "route ID", 1, (1 << 31) - 1)
+        if "DEF" in d:
+            r.name = self.get(d, "DEF", path, str, "route name")
+        return r
+
+    def position(self, d: dict, path: str) -> int:
+        return self.int_(self.get(d, "position", path, int, "position", -1), f"{path}.position",
+                         "position (-1 = last)", -1, 65535)
+
+    def command(self, v: Any, path: str) -> Any:
+        d = self.obj(v, path, "a command")
+        name = self.get(d, "command", path, str, "the command name")
+        if name == "SceneReplace":
+            c = SceneReplace(self.node(d.get("root"), f"{path}.root", "SFTopNode"))
+            routes = self.get(d, "routes", path, list, "routes", [])
+            c.routes = [self.route(r, f"{path}.routes[{i}]") for i, r in enumerate(routes)]
+            c.use_names = self.get(d, "use_names", path, bool, "use_names", False)
+            return c
+        if name == "NodeInsert":
+            tgt = self.ref(d, "target", path)
+            return NodeInsert(tgt, self.node(d.get("node"), f"{path}.node", None),
+                              self.position(d, path))
+        if name in ("NodeDelete", "NodeDeleteEx"):
+            return (NodeDelete if name == "NodeDelete" else NodeDeleteEx)(self.ref(d, "node", path))
+        if name == "NodeReplace":
+            return NodeReplace(self.ref(d, "node", path),
+                               self.node(d.get("new"), f"{path}.new", "SFWorldNode"))
+        if name in ("FieldReplace", "IndexedValueInsert", "IndexedValueReplace",
+                    "IndexedValueDelete", "MultipleIndexedReplace"):
+            nid = self.ref(d, "node", path)
+            fd = self.fdef(nid, d.get("field"), path)
+            if name == "FieldReplace":
+                if "value" not in d:
+                    raise self.err(path, "missing key 'value'")
+                return FieldReplace(nid, fd.name, self.value(fd.type, d["value"], f"{path}.value",
+                                                             fd.ndt))
+            if not fd.is_mf:
+                raise self.err(f"{path}.field", f"{fd.name} is {fd.type}; {name} needs an MF field")
+            if name == "IndexedValueDelete":
+                return IndexedValueDelete(nid, fd.name, self.position(d, path))
+            if name == "MultipleIndexedReplace":
+                vals = {}
+                items = self.get(d, "values", path, list, "[position, value] pairs")
+                for i, it in enumerate(items):
+                    ip = f"{path}.values[{i}]"
+                    if not isinstance(it, list) or len(it) != 2:
+                        raise self.err(ip, "expected a [position, value] pair")
+                    pos = self.int_(it[0], f"{ip}[0]", "position", 0, 65535)
+                    vals[pos] = self.value(fd.sftype, it[1], f"{ip}[1]", fd.ndt)
+                return MultipleIndexedReplace(nid, fd.name, vals)
+            if "value" not in d:
+                raise self.err(path, "missing key 'value'")
+            val = self.value(fd.sftype, d["value"], f"{path}.value", fd.ndt)
+            cls = IndexedValueInsert if name == "IndexedValueInsert" else IndexedValueReplace
+            return cls(nid, fd.name, val, self.position(d, path))
+        if name == "RouteInsert":
+            return RouteInsert(self.route(d.get("route"), f"{path}.route"))
+        if name == "RouteDelete":
+            return RouteDelete(self.int_(self.get(d, "route_id", path, int, "route ID"),
+                                         f"{path}.route_id", "route ID", 1))
+        if name == "RouteReplace":
+            return RouteReplace(self.int_(self.get(d, "route_id", path, int, "route ID"),
+                                          f"{path}.route_id", "route ID", 1),
+                                self.ref(d, "out_node", path),
+                                self.get(d, "out_field", path, str, "field name"),
+                                self.ref(d, "in_node", path),
+                                self.get(d, "in_field", path, str, "field name"))
+        if name == "MultipleReplace":
+            nid = self.ref(d, "node", path)
+            vals = self.get(d, "values", path, dict, "field values")
+            out = {}
+            for k, fv in vals.items():
+                fd = self.fdef(nid, k, f"{path}.values")
+                out[k] = self.value(fd.type, fv, f"{path}.values.{k}", fd.ndt)
+            return MultipleReplace(nid, out)
+        if name == "GlobalQuantizer":
+            return GlobalQuantizer(self.node(d.get("node"), f"{path}.node", "SFWorldNode"))
+        raise self.err(f"{path}.command", f"unknown command {name!r}")
+
+
+def _in_ndt(node_type: str, ndt: str | None) -> bool:
+    if ndt is None or ndt == "SFWorldNode":
+        return True
+    return any(m["ndt"] == ndt for m in nt.node_def(node_type).ndt_membership)
+
+
+def _is(v: Any, kind: Any) -> bool:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    for k in kinds:
+        if k is int and isinstance(v, int) and not isinstance(v, bool):
+            return True
+        if k is float and isinstance(v, (int, float)) and not isinstance(v, bool):
+            return True
+        if k is bool and isinstance(v, bool):
+            return True
+        if k not in (int, float, bool) and isinstance(v, k):
+            return True
+    return False
+
+
+def _kname(kind: Any) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "an integer", float: "a number", bool: "true/false", str: "a string",
+             list: "an array", dict: "an object"}
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
+
+
+def _jtype(v: Any) -> str:
+    if v is None:
+        return "null"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return f"number {v!r}"
+    if isinstance(v, str):
+        return f"string {v[:40]!r}"
+    if isinstance(v, list):
+        return "an array"
+    if isinstance(v, dict):
+        return "an object"
+    return type(v).__name__
+
+
+def config_from_json(v: Any, path: str = "$.config") -> BifsConfig:
+    p = _In()
+    d = p.obj(v, path, "a BIFS config")
+    cfg = BifsConfig()
+    for k, x in d.items():
+        if k not in _CONFIG_KEYS:
+            raise p.err(f"{path}.{k}", f"unknown config key {k!r}")
+        attr, kind = _CONFIG_KEYS[k]
+        if kind is list:
+            if not isinstance(x, list):
+                raise p.err(f"{path}.{k}", f"expected an array, found {_jtype(x)}")
+            x = [p.int_(e, f"{path}.{k}[{i}]", "node ID", 0) for i, e in enumerate(x)]
+        elif kind is int:
+            x = p.int_(x, f"{path}.{k}", k, 0, 65535)
+        elif not _is(x, bool):
+            raise p.err(f"{path}.{k}", f"expected true/false, found {_jtype(x)}")
+        setattr(cfg, attr, x)
+    if cfg.version not in (1, 2):
+        raise p.err(f"{path}.version", f"BIFS config version {cfg.version}, expected 1 or 2")
+    return cfg
+
+
+def scene_from_json(obj: Any) -> tuple[BifsStream, BifsConfig | None]:
+    """Read a scene-JSON dict: ``(stream, config)``, config None when the JSON has ``null``
+    (the stream then has the default :class:`BifsConfig`)."""
+    p = _In()
+    d = p.obj(obj, "$", "a scene JSON document")
+    fmt = d.get("format")
+    if fmt != FORMAT:
+        raise p.err("$.format", f"expected {FORMAT!r}, found {fmt!r}")
+    ver = d.get("version")
+    if ver != VERSION:
+        raise p.err("$.version", f"unsupported scene JSON version {ver!r} (this reader: "
+                                 f"{VERSION})")
+    unknown = set(d) - {"format", "version", "config", "timescale", "access_units"}
+    if unknown:
+        raise p.err("$", f"unknown key(s) {sorted(unknown)}")
+    cfg = None if d.get("config") is None else config_from_json(d["config"])
+    ts = p.int_(d.get("timescale", 1000), "$.timescale", "timescale", 1)
+    stream = BifsStream(cfg if cfg is not None else BifsConfig(), [], ts)
+    aus = p.get(d, "access_units", "$", list, "the access units")
+    for i, a in enumerate(aus):
+        ap = f"$.access_units[{i}]"
+        ad = p.obj(a, ap, "an access unit")
+        au = AccessUnit(p.int_(p.get(ad, "time", ap, int, "composition time"), f"{ap}.time",
+                               "time", 0),
+                        [], p.get(ad, "is_rap", ap, bool, "random access point", True))
+        cmds = p.get(ad, "commands", ap, list, "commands")
+        for j, c in enumerate(cmds):
+            au.commands.append(p.command(c, f"{ap}.commands[{j}]"))
+        stream.access_units.append(au)
+    return stream, cfg

@@ -267,3 +267,26 @@ def test_bad_arguments():
         synthetic_face(100, position_bits=0)
     with pytest.raises(ValueError):
         synthetic_body(1, 3)
+
+
+def test_face_pmf_layout():
+    s = synthetic_face(200, quantised=True, pmf_layout=True)
+    _check_conformance(s)
+    head = _fdp(s).fields["faceSceneGraph"][1]
+    meshes = 0
+    for n in _walk(head):
+        if n.type in ("Transform",):
+            kids = n.fields.get("children", [])
+            for i, k in enumerate(kids):
+                geo = k.fields.get("geometry") if k.type == "Shape" else None
+                if geo is None or "coordIndex" not in geo.fields:
+                    continue
+                meshes += 1
+                c = geo.fields["coord"]
+                assert c.name and c.node_id is not None
+                # DEF'd in a face-less carrier just before, then USE'd (bifs.md 5.1)
+                carrier = kids[i - 1].fields["geometry"]
+                assert carrier.fields == {"coord": c}
+    assert meshes == 4
+    with pytest.raises(ValueError):
+        synthetic_face(100, pmf_layout=True)

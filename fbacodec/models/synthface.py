@@ -401,14 +401,19 @@ def _stream(root: Node, max_id: int) -> BifsStream:
 
 def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantised: bool = False,
                    seed: int = 0, position_bits: int = 14, texture_bits: int = 12,
-                   with_fit: bool = False) -> BifsStream:
+                   with_fit: bool = False, pmf_layout: bool = False) -> BifsStream:
     """A plausible MPEG-4 face model as a one-AU BIFS stream (SceneReplace); see the module doc.
 
     ``n_vertices``: exact vertex count of the face mesh (>= 8); ``with_tables``: one FaceDefTables
     per low-level FAP 3..68; ``quantised``: a QuantizationParameter (position3D ``position_bits``
     over the bounds of everything it covers, texture coordinates ``texture_bits``, normalQuant
-    FALSE) as the first element of faceSceneGraph; ``seed``: the surface noise.
+    FALSE) as the first element of faceSceneGraph; ``seed``: the surface noise; ``pmf_layout``
+    (with ``quantised``): every mesh Coordinate is DEF'd in a face-less carrier IndexedFaceSet
+    and USE'd by its mesh, so that predictive MF coding can code the points too (the layout of
+    GPAC-checked vector ``pmf_body_2000``, bifs.md 5.1).
     """
+    if pmf_layout and not quantised:
+        raise ValueError("pmf_layout needs quantised=True (predictive fields are quantised)")
     if not 8 <= n_vertices <= 1_000_000:
         raise ValueError("n_vertices must be in 8 .. 1000000")
     if not 1 <= position_bits <= 31 or not 1 <= texture_bits <= 31:
@@ -436,38 +441,52 @@ def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantis
     hinge32 = tuple(_f32(jaw_hinge).astype(float).tolist())
 
     # --- scene, in text order (node IDs follow first appearance) ---
+    def coord(name: str, pts) -> tuple[list[Node], Node]:
+        """(carrier shapes to put before the mesh's Shape, the Coordinate for its IFS)."""
+        c = Node("Coordinate", {"point": _vec_list(pts)})
+        if not pmf_layout:
+            return [], c
+        # bifs.md 5.1: a predictively coded Coordinate.point stores a QP14 count of 0, so it is
+        # DEF'd in a carrier IndexedFaceSet without faces and reached by USE from the real one
+        c.node_id, c.name = ids.next, name + "_COORD"
+        ids.next += 1
+        return [Node("Shape", {"geometry": Node("IndexedFaceSet", {"coord": c})})], c
+
     fap = ids.node("FAP", "FAP")
     head = ids.node("Transform", "HEAD", center=spine32)
+    face_carrier, face_coord = coord("FACE", face_pts)
     face_shape = ids.node("Shape", "FACE")
     face_shape.fields["appearance"] = Node("Appearance", {
         "material": Node("Material", {"diffuseColor": (0.875, 0.71875, 0.625)}),
         "texture": Node("ImageTexture", {"url": ["face_texture.png"]})})
     face_shape.fields["geometry"] = Node("IndexedFaceSet", {
-        "coord": Node("Coordinate", {"point": _vec_list(face_pts)}),
+        "coord": face_coord,
         "texCoord": Node("TextureCoordinate", {"point": _vec_list(face_uv)}),
         "coordIndex": _face_index(tris),
         "creaseAngle": float(np.float32(0.5))})
     jaw = ids.node("Transform", "JAW", center=hinge32)
+    tongue_carrier, tongue_coord = coord("TONGUE", tongue_pts)
     tongue_shape = ids.node("Shape", "TONGUE")
     tongue_shape.fields["appearance"] = Node("Appearance", {
         "material": Node("Material", {"diffuseColor": (0.75, 0.375, 0.375)})})
     tongue_shape.fields["geometry"] = Node("IndexedFaceSet", {
-        "coord": Node("Coordinate", {"point": _vec_list(tongue_pts)}),
+        "coord": tongue_coord,
         "coordIndex": _face_index(tongue_tris)})
-    jaw.fields["children"] = [tongue_shape]
+    jaw.fields["children"] = tongue_carrier + [tongue_shape]
     eye_nodes = {}
     for side, tname, sname in ((1, "LEYE", "LEYEBALL"), (-1, "REYE", "REYEBALL")):
         t = ids.node("Transform", tname, translation=tuple(eye_centres[side].tolist()))
+        carrier, eye_coord = coord(sname, eye_local)
         s = ids.node("Shape", sname)
         s.fields["appearance"] = Node("Appearance", {
             "material": Node("Material", {"diffuseColor": (0.9375, 0.9375, 0.9375)})})
         s.fields["geometry"] = Node("IndexedFaceSet", {
-            "coord": Node("Coordinate", {"point": _vec_list(eye_local)}),
+            "coord": eye_coord,
             "texCoord": Node("TextureCoordinate", {"point": _vec_list(eye_uv)}),
             "coordIndex": _face_index(eye_tris)})
-        t.fields["children"] = [s]
+        t.fields["children"] = carrier + [s]
         eye_nodes[side] = (t, s)
-    head.fields["children"] = [face_shape, jaw, eye_nodes[1][0], eye_nodes[-1][0]]
+    head.fields["children"] = face_carrier + [face_shape, jaw, eye_nodes[1][0], eye_nodes[-1][0]]
 
     scene_graph: list[Node] = [head]
     if quantised:

@@ -342,9 +342,11 @@ def format_bifs_stats(st: dict, name: str = "stream") -> str:
                      f"type(s)")
         for k, v in p["fields"].items():
             saved = v.get("saved_bits")
-            lines.append(f"  {k}: {v['fields']} field(s), {v['values']:,} values, {v['bits']:,} "
-                         f"bits" + (f"; plainly {v['plain_field_bits']:,}, saves {saved:,}"
-                                    if saved is not None else ""))
+            lines.append(f"  {k}: {v['fields']} predictive field(s), {v['values']:,} values, "
+                         f"{v['bits']:,} bits" + (
+                             f"; every {k} here {v['field_bits']:,} bits, coded plainly "
+                             f"{v['plain_field_bits']:,}: saves {saved:,}"
+                             if saved is not None else ""))
         if "saved_bits" in p:
             lines.append(f"  whole stream without predictive coding: {p['plain_stream_bits']:,} "
                          f"bits; predictive coding saves {p['saved_bits']:,} bits "

@@ -495,3 +495,24 @@ def test_note1_zero_run_across_a_segment_boundary():
     assert s[boundary - 15:boundary + 11] == "0" * 26 and s[boundary - 16] == "1"
     check_track(face, dec.animation.face, fap_steps(1))
     check_track(body, dec.animation.body, bap_steps(1))
+
+
+def test_clamps_are_counted_and_reconstructed_at_the_limit():
+    # fap_quant 0 is lossless but the widest range is 1860 levels (= values for QP 1)
+    t = FapTrack.empty(3, 25.0)
+    t.mask[:, 13] = True                      # thrust_jaw, QP 1
+    t.values[:, 13] = [100, 2500, -3000]
+    enc = encode_fba(Animation(face=t), FbaEncoderOptions(fap_quant=0))
+    assert enc.report["clamps"] == 2
+    assert decode_fba(enc.data).animation.face.values[:, 13].tolist() == [100, 1860, -1860]
+    assert enc.report["forced_intra"] == 1    # 1860 -> -1860 is a difference of 3720 levels
+
+
+def test_unknown_frame_rate_is_not_sent():
+    t = open_jaw([400, 420], fps=0.0)
+    enc = encode_fba(Animation(face=t))
+    assert enc.report["warnings"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        dec = decode_fba(enc.data)
+    assert dec.frame_rate == 30.0 and dec.planes[0].bits["header"] == 3 + 1 + 1 + 1

@@ -155,12 +155,6 @@ def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_st
     return r.pos - pos
 
 
-def _ve_ranges(B):
-    # intra alphabet sizes and inter offsets of the 7 sub-parameters (§6.4)
-    R = [14, 14, B, 6, B, 6, B]
-    return R
-
-
 def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active",
                default_ranges: str = "first_intra") -> FbaDecoded:
     """Decode an FBA elementary stream (see the module docstring).

@@ -104,7 +104,7 @@ class _PartSource:
         maxlev = Qm.max_level(scaler)
         lev = _levels(values, np.asarray(steps, dtype=np.int64)) * mask
         clamped = np.clip(lev, -maxlev, maxlev)
-        self.clamps = int(np.count_nonzero(clamped != lev))
+        self.clamp_rows = np.count_nonzero(clamped != lev, axis=1)
         self.levels = clamped
         self.rows = clamped.tolist()
         self.maxlev = maxlev
@@ -131,7 +131,7 @@ def _face_extra(track: FapTrack, fq: int):
                    axis=1).astype(np.int64)
     hi = np.array([14, 14, 63, 6, 63, 6, 63])
     cl = np.clip(raw, 0, hi)
-    clamps = int(np.count_nonzero(cl != raw))
+    clipped = cl != raw
     quantised = np.array([False, False, True, False, True, False, True])
     if fq:
         h = fq // 2
@@ -140,7 +140,7 @@ def _face_extra(track: FapTrack, fq: int):
     flags = np.stack([vis[:, 3], exp[:, 4], exp[:, 5]], axis=1).astype(np.int64) & 1
     m = np.stack([track.mask[:, 0]] * 3 + [track.mask[:, 1]] * 4, axis=1)
     fm = np.stack([track.mask[:, 0], track.mask[:, 1], track.mask[:, 1]], axis=1)
-    return (cl * m), (flags * fm), clamps
+    return (cl * m), (flags * fm), np.count_nonzero(clipped & m, axis=1)
 
 
 # -- the encoder -----------------------------------------------------------------------------
@@ -174,7 +174,13 @@ class _Encoder:
         self.body = body
         track = face if face is not None else body
         self.frame_rate = float(track.frame_rate)
-        self.rate_fields = encode_frame_rate(self.frame_rate)
+        self.warnings = []
+        if self.frame_rate > 0:
+            self.rate_fields = encode_frame_rate(self.frame_rate)
+        else:
+            # a rate of 0 (unknown) is not sent: decoders use their default (30 fps, §3.2)
+            self.rate_fields = None
+            self.warnings.append(f"frame rate {self.frame_rate} not sent (decoders assume 30)")
         fn = track.frame_numbers
         self.rel = (fn - fn[0]).tolist()
         self.F = len(self.rel)
@@ -199,14 +205,14 @@ class _Encoder:
         fs = bs = None
         same = np.ones(self.F, dtype=bool)
         same[0] = False
-        clamps = 0
+        clamps = np.zeros(self.F, dtype=np.int64)
         if self.face is not None:
             t = self.face
             steps = Qm.fap_steps(fq)
             ex_lev, ex_flags, c2 = _face_extra(t, fq)
             fs = _PartSource("fap", t.values, t.mask, fq, steps, Qm.range_scaler(fq),
                              (ex_lev.tolist(), ex_flags.tolist()))
-            clamps += fs.clamps + c2
+            clamps += fs.clamp_rows + c2
             lev = fs.levels
             same[1:] &= np.all(lev[1:] == lev[:-1], axis=1)
             same[1:] &= np.all(ex_lev[1:] == ex_lev[:-1], axis=1)
@@ -217,11 +223,11 @@ class _Encoder:
             steps = Qm.bap_steps(bq, self.opt.bap_step_table)
             bs = _PartSource("bap", t.values, t.mask, bq, steps,
                              Qm.range_scaler(Qm.BAP_PRED_SCALE[bq]))
-            clamps += bs.clamps
+            clamps += bs.clamp_rows
             lev = bs.levels
             same[1:] &= np.all(lev[1:] == lev[:-1], axis=1)
             same[1:] &= np.all(t.mask[1:] == t.mask[:-1], axis=1)
-        s = (fs, bs, same.tolist(), clamps)
+        s = (fs, bs, same.tolist(), clamps.tolist())
         self._cache[key] = s
         return s
 
@@ -261,12 +267,13 @@ class _Encoder:
 
     # -- writing ----------------------------------------------------------------------------
     def write_period(self, w, coded, k_next, fq, bq, periodic, first):
-        fs, bs, same, _ = self.sources(fq, bq)
+        fs, bs, same, clamp_list = self.sources(fq, bq)
         opt = self.opt
         rel = self.rel
         k0 = coded[0]
         self.stats["intra_planes"] += 1
         self.stats["planes"] += len(coded)
+        self.stats["clamps"] += sum(clamp_list[k0:k_next])
         tables = {}
         if fs is not None:
             tables["fap"] = self._wanted_t(fs, FAP_LAYOUT, self.face_mask[k0], coded)
@@ -510,16 +517,15 @@ def encode_fba(animation: Animation, options: FbaEncoderOptions | None = None) -
     w.write(END_CODE, 32)
     data = w.getvalue()
     nout = e.rel[-1] + 1
-    seconds = nout / e.frame_rate
-    clamps = sum(e.sources(p["fap_quant"] or 0, p["bap_quant"] or 0)[3] for p in periods[:1])
+    seconds = nout / (e.frame_rate if e.frame_rate > 0 else 30.0)
     report = {
         "frames": nout, "source_frames": e.F, "planes": e.stats["planes"],
         "intra_planes": e.stats["intra_planes"], "forced_intra": e.stats["forced_intra"],
         "skipped_frames": e.stats["skipped_frames"], "bits": 8 * len(data), "bytes": len(data),
         "frame_rate": e.frame_rate, "bits_per_frame": 8 * len(data) / nout,
-        "kbps": 8 * len(data) / seconds / 1000.0, "clamps": clamps,
+        "kbps": 8 * len(data) / seconds / 1000.0, "clamps": e.stats["clamps"],
         "short_final_plane_protected": e.stats["short_final_plane_protected"],
-        "ranges": opt.ranges, "periods": periods,
+        "ranges": opt.ranges, "periods": periods, "warnings": e.warnings,
         "quantisers": [(p["frame"], p["fap_quant"], p["bap_quant"]) for p in periods
                        if not p["forced"]],
     }
@@ -555,7 +561,7 @@ def _choose_quant(e: _Encoder, k: int):
             e.face_state, e.body_state, e.stats, e.symbols = saved
         end = e.rel[kk] if kk < e.F else e.rel[-1] + 1
         frames = max(end - e.rel[k], 1)
-        return w.pos / (frames / e.frame_rate) / 1000.0
+        return w.pos / (frames / (e.frame_rate if e.frame_rate > 0 else 30.0)) / 1000.0
 
     lo, hi = 1, 31
     if rate(lo) <= target:

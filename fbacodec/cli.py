@@ -120,8 +120,8 @@ KIND_NAMES = {
     "bt": "a BIFS text scene", "scene": "a scene JSON file", "bifs": "a BIFS stream",
     "nhnt": "an NHNT BIFS stream",
 }
-EXTENSION_KINDS = {".fap": "fap", ".bap": "bap", ".fba": "fba", ".bt": "bt", ".bifs": "bifs",
-                   ".nhnt": "nhnt"}
+EXTENSION_KINDS = {".fap": "fap", ".bap": "bap", ".fba": "fba", ".bt": "bt", ".wrl": "bt",
+                   ".bifs": "bifs", ".nhnt": "nhnt"}
 JSON_FORMATS = {"fbacodec-frames": "frames", "fbacodec-scene": "scene"}
 FBA_START_CODES = (b"\x00\x00\x01\xba", b"\x00\x00\x01\x01")
 
@@ -372,14 +372,24 @@ INPUT_FORMAT = click.option(
 @click.option("--json", "as_json", is_flag=True,
               help="Print the encoder's report as JSON on stdout.")
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")
+@click.option("--use-names", is_flag=True, help="Scenes: transmit DEF names (MP4Box -def).")
+@click.option("--predictive", is_flag=True,
+              help="Scenes: code eligible MF fields predictively (usePredictiveMFField).")
+@click.option("--gpac-compat", is_flag=True,
+              help="Scenes: reproduce GPAC's encoder quirks, for bit-exact comparison.")
+@click.option("--gpac-pad", is_flag=True,
+              help="Scenes: pad access units where GPAC's decoder would misread their end.")
 @INPUT_FORMAT
-def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, ranges, no_skip,
-           bap_steps, plane_start_codes, as_json, verbose, input_format):
-    """Encode animation frames into an FBA stream.
+@click.pass_context
+def encode(ctx, inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, ranges,
+           no_skip, bap_steps, plane_start_codes, as_json, verbose, use_names, predictive,
+           gpac_compat, gpac_pad, input_format):
+    """Encode animation frames into an FBA stream (or a scene into a BIFS stream).
 
     INPUT is a .fap (face), a .bap (body) or a frames JSON file (face and/or body); give a face
-    and a body (as two INPUTs or with --bap) to code both in one stream.  They must have the
-    same frames.
+    and a body (as two INPUTs or with --bap) to code both in one stream.  Tracks with different
+    frame numbers are coded on the union of their frames.  A scene (.bt, .wrl, scene JSON)
+    encodes to .bifs or .nhnt (default .bifs).
 
     \b
     Examples:
@@ -393,23 +403,33 @@ def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, r
         paths = list(inputs) + ([bap_path] if bap_path else [])
         if paths.count("-") > 1:
             raise click.UsageError("stdin ('-') can be given only once")
-        if output is None:
-            if paths[0] == "-":
-                raise click.UsageError("give -o/--output when the input is stdin")
-            output = str(Path(paths[0]).with_suffix(".fba"))
         if output == "-" and as_json:
             raise click.UsageError("--json prints on stdout: give -o FILE, not -o -")
-        _check_output_path(output)
+        if output is not None:
+            _check_output_path(output)
         ins = [read_input(p, input_format) for p in paths]
         if bap_path and ins[-1].kind != "bap" and not input_format:
             raise click.UsageError(f"--bap expects a .bap file, not {KIND_NAMES[ins[-1].kind]}")
-        scene = [i for i in ins if i.kind in SCENE_KINDS]
-        if scene:
+        is_scene = any(i.kind in SCENE_KINDS for i in ins)
+        if output is None:
+            if paths[0] == "-":
+                raise click.UsageError("give -o/--output when the input is stdin")
+            output = str(Path(paths[0]).with_suffix(".bifs" if is_scene else ".fba"))
+            _check_output_path(output)
+        scene_opts = {"use_names": use_names, "predictive": predictive,
+                      "gpac_compat": gpac_compat, "gpac_pad": gpac_pad}
+        wrong = _options_for_other_kind(ctx, is_scene, scene_opts)
+        if wrong:
+            raise click.UsageError(f"{wrong} does not apply to "
+                                   f"{'a scene' if is_scene else 'animation frames'}")
+        if is_scene:
             if len(ins) > 1:
                 raise click.UsageError("a scene is encoded on its own (one INPUT)")
-            report = _bifs_tool("cli_encode")(ins, output, {"verbose": verbose})
+            report = _bifs_tool("cli_encode")(ins, output, {**scene_opts, "verbose": verbose})
             if as_json:
                 click.echo(json.dumps(_jsonable(report or {}), indent=2))
+            elif verbose:
+                click.echo(f"fbacodec: wrote {output}", err=True)
             return
         if any(i.kind == "fba" for i in ins):
             raise CliError(f"{[i.name for i in ins if i.kind == 'fba'][0]}: already an FBA "
@@ -467,9 +487,11 @@ def encode(inputs, bap_path, output, fap_quant, bap_quant, intra_period, kbps, r
 @click.option("--bap-steps", type=click.Choice(["active", "standard"]), default="active",
               show_default=True, help="BAP step table the stream was encoded with (it is not "
                                       "signalled in the stream).")
+@click.option("--gpac-compat", is_flag=True,
+              help="Scenes: decode as GPAC does where it deviates (bifs.md).")
 @INPUT_FORMAT
 def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, bap_steps,
-           input_format):
+           gpac_compat, input_format):
     """Decode an FBA stream into animation frames.
 
     The output format comes from the extension of -o (.fap, .bap, .json) or --format.  A stream
@@ -492,7 +514,8 @@ def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, b
                 _check_output_path(extra)
         inp = read_input(input, input_format, default="fba")
         if inp.kind in SCENE_KINDS:
-            _bifs_tool("cli_decode")(inp, output, fmt, {"dialect": dialect, "strict": strict})
+            _bifs_tool("cli_decode")(inp, output, fmt, {"dialect": dialect, "strict": strict,
+                                                        "gpac_compat": gpac_compat})
             return
         if inp.kind != "fba":
             raise CliError(f"{inp.name}: not a stream to decode (it is {KIND_NAMES[inp.kind]}); "
@@ -514,6 +537,23 @@ def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, b
         for path, _ in outputs[1:]:
             click.echo(f"fbacodec: wrote the {'body' if path.lower().endswith('.bap') else 'face'}"
                        f" track to {path}", err=True)
+
+
+FBA_ONLY_OPTIONS = ("bap_path", "fap_quant", "bap_quant", "intra_period", "kbps", "ranges",
+                    "no_skip", "bap_steps", "plane_start_codes")
+
+
+def _options_for_other_kind(ctx: click.Context, is_scene: bool, scene_opts: dict) -> str | None:
+    """The first option given on the command line that does not apply to this kind of input."""
+    if is_scene:
+        for name in FBA_ONLY_OPTIONS:
+            if ctx.get_parameter_source(name) == click.core.ParameterSource.COMMANDLINE:
+                return "--" + name.replace("_", "-").replace("bap-path", "bap")
+        return None
+    for name, value in scene_opts.items():
+        if value:
+            return "--" + name.replace("_", "-")
+    return None
 
 
 def _check_dialect(fmt: str, dialect: str | None) -> None:
@@ -616,15 +656,17 @@ def stats(input, as_json, plot_path, strict, input_format):
               help="Directory for the demo's files (created if missing).")
 @click.option("--seconds", type=click.FloatRange(0.2, 60.0), default=4.0, show_default=True,
               help="Length of the generated animation.")
-@click.option("--fps", type=click.IntRange(1, 100), default=25, show_default=True)
+@click.option("--fps", type=click.IntRange(1, 100), default=25, show_default=True,
+              help="Frames per second of the generated animation.")
 @click.option("--plot", is_flag=True, help="Also draw demo-bits.png.")
 def demo(output_dir, seconds, fps, plot):
     """Encode, decode and measure the built-in animation (the main job, end to end).
 
     Generates a face (blinks, a smile, jaw motion, a head turn) and a body (an arm wave),
     writes its frames (demo-source.json), encodes them (demo.fba), decodes the stream back
-    (demo-decoded.json, demo-decoded.fap, demo-decoded.bap), checks that every decoded value is
-    within half a quantiser step of the source, and prints the stream statistics.
+    (demo-decoded.json, demo-decoded.fap, demo-decoded.bap), checks that every decoded value
+    equals the quantiser reconstruction of its source value (so lies within half a step of
+    it), and prints the stream statistics.
 
     \b
     Example:

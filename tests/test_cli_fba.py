@@ -465,3 +465,24 @@ def test_clamped_values_are_reported(tmp_path):
     assert dec.values[:, 18].tolist() == [1860, 1860]
     src.write_text(src.read_text().replace("5000", "1860"))
     assert not assert_ok(run("encode", src, "-o", tmp_path / "ok.fba")).stderr
+
+
+def test_scene_round_trip_through_the_real_bifs_tool(tmp_path):
+    """The dispatch reaches fbacodec.tools.bifs_tool (its own tests cover the scenes)."""
+    pytest.importorskip("fbacodec.tools.bifs_tool")
+    bt = REALDATA.parent / "vectors" / "gpac" / "fba_body.bt"
+    if not bt.exists():
+        pytest.skip(f"{bt} not found")
+    out = tmp_path / "s.bifs"
+    rep = json.loads(assert_ok(run("encode", bt, "-o", out, "--json")).stdout)
+    assert rep["bytes"] == out.stat().st_size > 0
+    assert_ok(run("decode", out, "-o", tmp_path / "s.json"))
+    doc = json.loads((tmp_path / "s.json").read_text())
+    assert doc["format"] == "fbacodec-scene"
+    st = json.loads(assert_ok(run("stats", out, "--json")).stdout)
+    assert st["total_bits"] == 8 * out.stat().st_size
+    # options of the other kind are usage errors
+    assert run("encode", bt, "-o", tmp_path / "t.bifs", "--fap-quant", "3").exit_code == 2
+    assert run("encode", tmp_path / "s.json", "-o", tmp_path / "t.bifs",
+               "--intra-period", "5").exit_code == 2
+    assert not (tmp_path / "t.bifs").exists()

@@ -25,6 +25,10 @@ Choices (all deterministic, so equal input gives byte-identical output):
   defaults the decoder installs).  Notes item 4: FAP 4 (lower_t_midlip) never gets an intra
   t = 0/0 (t_imax is raised to 1), so a visage-style decoder never re-applies its defaults and
   both readings of §6.3/§8 keep the same ranges.
+  With more than one intra period the encoder also tries one range set for the whole stream
+  (level extremes over every masked frame, differences over consecutive frames with the same
+  mask): later intra planes then omit their tables.  It keeps whichever stream is smaller
+  (``report["range_scope"]`` = ``"period"`` or ``"stream"``).
   ``ranges="default"`` is the naive mode: §6.3 default ranges (BAPs, which have none, use t = 31
   as the visage frame API does), widened to t = 31 where the data do not fit (notes item 8), all
   four tables and the frame rate in every intra plane, no skipping of identical frames.
@@ -112,6 +116,28 @@ class _PartSource:
         self.steps = steps
         self.scaler = scaler
         self.extra = extra           # face: (F, 7) sub-parameter levels + (F, 3) flag bits
+        self.mask = mask
+        self._extremes = None
+
+    def stream_extremes(self):
+        """Level max/min over every masked frame and difference max/min over consecutive frames
+        with the same mask (the ranges one table set for the whole stream needs)."""
+        if self._extremes is None:
+            lev = self.levels
+            m = self.mask
+            big = np.int64(1) << 40
+            imax = np.where(m, lev, -big).max(axis=0)
+            imin = np.where(m, lev, big).min(axis=0)
+            if len(lev) > 1:
+                same = np.all(m[1:] == m[:-1], axis=1)[:, None] & m[1:]
+                d = lev[1:] - lev[:-1]
+                dmax = np.where(same, d, -big).max(axis=0)
+                dmin = np.where(same, d, big).min(axis=0)
+            else:
+                dmax = dmin = np.zeros(lev.shape[1], np.int64)
+            self._extremes = tuple(np.clip(a, -(1 << 20), 1 << 20).tolist()
+                                   for a in (imax, imin, dmax, dmin))
+        return self._extremes
 
 
 class _PartState:
@@ -146,8 +172,9 @@ def _face_extra(track: FapTrack, fq: int):
 # -- the encoder -----------------------------------------------------------------------------
 
 class _Encoder:
-    def __init__(self, anim: Animation, opt: FbaEncoderOptions):
+    def __init__(self, anim: Animation, opt: FbaEncoderOptions, range_scope: str = "period"):
         self.opt = opt
+        self.range_scope = range_scope
         if opt.ranges not in ("tight", "default"):
             raise EncodeError(f"ranges must be 'tight' or 'default', not {opt.ranges!r}")
         if opt.bap_step_table not in Qm.BAP_STEP_TABLES:
@@ -329,18 +356,21 @@ class _Encoder:
         n = layout.nparams
         act = [i for i in layout.coding_order if mask[i]]
         lev = src.levels
-        intra = lev[coded[0]]
-        if len(coded) > 1:
-            d = np.diff(lev[coded], axis=0)
-            dmax = d.max(axis=0).tolist()
-            dmin = d.min(axis=0).tolist()
+        if self.range_scope == "stream" and opt.ranges == "tight":
+            imax_l, imin_l, dmax, dmin = src.stream_extremes()
         else:
-            dmax = dmin = [0] * n
+            intra = lev[coded[0]].tolist()
+            imax_l = imin_l = intra
+            if len(coded) > 1:
+                d = np.diff(lev[coded], axis=0)
+                dmax = d.max(axis=0).tolist()
+                dmin = d.min(axis=0).tolist()
+            else:
+                dmax = dmin = [0] * n
         s = src.scaler
         out = [[0] * n for _ in range(4)]
         for i in act:
-            L = int(intra[i])
-            need = (Qm.t_for_max(L, s), Qm.t_for_min(L, s), Qm.t_for_max(dmax[i], s),
+            need = (Qm.t_for_max(imax_l[i], s), Qm.t_for_min(imin_l[i], s), Qm.t_for_max(dmax[i], s),
                     Qm.t_for_min(dmin[i], s))
             if opt.ranges == "default":
                 if layout is FAP_LAYOUT:
@@ -483,7 +513,15 @@ def _align(face: FapTrack, body: BapTrack):
 def encode_fba(animation: Animation, options: FbaEncoderOptions | None = None) -> FbaEncoded:
     """Encode ``animation`` as an FBA elementary stream (choices: module docstring)."""
     opt = options or FbaEncoderOptions()
-    e = _Encoder(animation, opt)
+    first = _encode_once(animation, opt, "period")
+    if opt.ranges != "tight" or first.report["intra_planes"] == 1:
+        return first            # one intra period: its own ranges are the tightest
+    second = _encode_once(animation, opt, "stream")
+    return second if len(second.data) < len(first.data) else first
+
+
+def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> FbaEncoded:
+    e = _Encoder(animation, opt, scope)
     w = BitWriter()
     w.write(FBA_OBJECT_START_CODE, 32)
     k = 0
@@ -525,7 +563,7 @@ def encode_fba(animation: Animation, options: FbaEncoderOptions | None = None) -
         "frame_rate": e.frame_rate, "bits_per_frame": 8 * len(data) / nout,
         "kbps": 8 * len(data) / seconds / 1000.0, "clamps": e.stats["clamps"],
         "short_final_plane_protected": e.stats["short_final_plane_protected"],
-        "ranges": opt.ranges, "periods": periods, "warnings": e.warnings,
+        "ranges": opt.ranges, "range_scope": scope, "periods": periods, "warnings": e.warnings,
         "quantisers": [(p["frame"], p["fap_quant"], p["bap_quant"]) for p in periods
                        if not p["forced"]],
     }
@@ -544,8 +582,9 @@ def _choose_quant(e: _Encoder, k: int):
     def rate(q):
         nonlocal trials
         trials += 1
-        saved = (e.face_state, e.body_state, e.stats, e.symbols)
+        saved = (e.face_state, e.body_state, e.stats, e.symbols, e.range_scope)
         e.face_state, e.body_state = _PartState(NUM_FAPS), _PartState(NUM_BAPS)
+        e.range_scope = "period"
         e.stats = dict(saved[2])
         e.symbols = None
         try:
@@ -558,7 +597,7 @@ def _choose_quant(e: _Encoder, k: int):
                 if not forced or kk >= e.F:
                     break
         finally:
-            e.face_state, e.body_state, e.stats, e.symbols = saved
+            e.face_state, e.body_state, e.stats, e.symbols, e.range_scope = saved
         end = e.rel[kk] if kk < e.F else e.rel[-1] + 1
         frames = max(end - e.rel[k], 1)
         return w.pos / (frames / (e.frame_rate if e.frame_rate > 0 else 30.0)) / 1000.0

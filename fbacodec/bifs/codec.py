@@ -862,18 +862,28 @@ class BifsEncoder:
 
     ``normal_policy`` (default mode only): ``"refuse"`` raises EncodeError for a quantised
     normal/rotation that GPAC's decoder would misread (§4.6); ``"intended"`` writes the
-    spec-consistent bits regardless.  ``predictive=True`` codes eligible MF fields with
-    predictive MF field coding (needs ``usePredictiveMFField`` in the config and
-    :mod:`fbacodec.bifs.predictive`); a field it cannot code is coded plainly.
+    spec-consistent bits regardless.
+
+    Predictive MF fields (§5; the config must have ``usePredictiveMFField``):
+    ``predictive=True`` codes every eligible MF field predictively when
+    :mod:`fbacodec.bifs.predictive` can (``pmf_intra_mode`` forces an intraMode), following
+    the QP14 rule of §5.1 and the look-ahead rule of §5.6 (an AU needing it gets 0xFF bytes
+    appended); a field it cannot code is coded plainly.  ``pmf_fields`` =
+    ``{(node_id, field name): encode_predictive_mf keyword arguments}`` codes exactly those
+    fields predictively, with those parameters (to reproduce a given stream).
     """
 
     def __init__(self, config: BifsConfig, *, gpac_compat: bool = False, gpac_pad: bool = False,
-                 predictive: bool = False, normal_policy: str = "refuse",
+                 predictive: bool = False, pmf_fields: dict | None = None,
+                 pmf_intra_mode: int | None = None, normal_policy: str = "refuse",
                  max_depth: int = DEFAULT_MAX_DEPTH, collect_stats: bool = False):
         if normal_policy not in ("refuse", "intended"):
             raise ValueError("normal_policy must be 'refuse' or 'intended'")
+        if pmf_fields is not None:
+            predictive = True
         if predictive and not config.use_predictive_mf_field:
-            raise EncodeError("predictive=True needs a BIFSv2Config with usePredictiveMFField")
+            raise EncodeError("predictive MF fields need a BIFSv2Config with "
+                              "usePredictiveMFField")
         self.s = _State(config, gpac_compat, max_depth, collect_stats)
         self.config = config
         self.gpac_compat = gpac_compat
@@ -882,7 +892,10 @@ class BifsEncoder:
         self.normal_policy = normal_policy
         self.written: set[int] = set()
         self._last_list_pos: int | None = None
-        self.pmf_options: dict = {}
+        self.pmf_options: dict = {"intra_mode": pmf_intra_mode}
+        self.pmf_fields = pmf_fields
+        self.pmf_segments: list = []
+        self._pmf_mode = "auto"          # "auto", "protect" (QP14 rule of §5.1), "off"
 
     @property
     def stats(self) -> BifsStats | None:
@@ -890,10 +903,42 @@ class BifsEncoder:
 
     # -- entry ---------------------------------------------------------------------------------
     def encode_au(self, au: AccessUnit) -> bytes:
+        """The bytes of one access unit.  With predictive coding, an AU that fails (a QP14
+        index field left without coordinate count by a predictive Coordinate.point, §5.1, or
+        a decoder look-ahead that no padding fixes, §5.6) is re-encoded with Coordinate points
+        coded plainly, then without predictive fields."""
+        if not self.predictive or self.pmf_fields is not None:
+            return self._encode_au(au)
+        snap = self._snapshot()
+        for mode in ("auto", "protect", "off"):
+            self._pmf_mode = mode
+            try:
+                return self._encode_au(au)
+            except EncodeError:
+                if mode == "off":
+                    raise
+                self._restore(snap)
+            finally:
+                self._pmf_mode = "auto"
+        raise AssertionError("unreachable")
+
+    def _snapshot(self):
+        import copy
+        s = self.s
+        return (set(self.written), dict(s.nodes), s.global_qp, s.use_names,
+                copy.deepcopy(s.stats))
+
+    def _restore(self, snap):
+        s = self.s
+        self.written, s.nodes, s.global_qp, s.use_names, s.stats = \
+            set(snap[0]), dict(snap[1]), snap[2], snap[3], snap[4]
+
+    def _encode_au(self, au: AccessUnit) -> bytes:
         w = BitWriter()
         s = self.s
         s._begin_au()
         self._last_list_pos = None
+        self.pmf_segments = []
         cmds = list(au.commands)
         if not cmds:
             raise EncodeError("an access unit needs at least one command")
@@ -917,6 +962,13 @@ class BifsEncoder:
             raise EncodeError("scene nested too deeply") from None
         payload = w.pos
         data = w.getvalue()
+        if self.pmf_segments:
+            from .predictive import padding_fix
+            k = padding_fix(w.bits, self.pmf_segments, payload)
+            if k is None:
+                raise EncodeError("a predictive MF field's decoder look-ahead trips GPAC's "
+                                  "stuffing check and no padding fixes it (bifs.md 5.6)")
+            data += b"\xff" * k
         if self.gpac_pad and self._last_list_pos is not None:
             last = self._last_list_pos
             if last // 8 == len(data) - 1 and last % 8:
@@ -1306,11 +1358,35 @@ class BifsEncoder:
         s._qp14_set_length(n)
 
     def _try_pmf(self, w: BitWriter, node: Node, f: FieldDef, values) -> bool:
-        try:
-            from . import predictive
-        except ImportError:
+        from . import predictive as P
+        s = self.s
+        if self.pmf_fields is not None:
+            params = self.pmf_fields.get((node.node_id, f.name))
+            if params is None:
+                return False
+            ctx = P._context_for(s, f)
+            if ctx.is_int:
+                codes = Q.int_code_array([int(v) for v in values], ctx.int_offset, ctx.nbits,
+                                         truncate=self.gpac_compat)
+            else:
+                codes = Q.quantize_array([tuple(v) if ctx.ncomp > 1 else (v,) for v in values],
+                                         ctx.bmin, ctx.bmax, ctx.nbits)
+                if ctx.ncomp == 1:
+                    codes = codes[:, 0]
+            tmp = BitWriter()
+            res = P.encode_predictive_mf(tmp, codes, ctx, **params)
+            w.write(1, 1)
+            base = w.pos
+            w.write_bits(tmp.bits)
+            self.pmf_segments.extend(P.PmfSegment(g.end + base, g.tail_zeros, g.window, g.final)
+                                     for g in res.segments)
+            return True
+        if self._pmf_mode == "off":
             return False
-        return predictive.encode_field(self, w, node, f, values)
+        if self._pmf_mode == "protect" and node.type in COORD_NODES and s.storing_coord \
+                and not s.coord_stored:
+            return False         # §5.1: a predictive point would store a coordinate count of 0
+        return P.encode_field(self, w, node, f, values)
 
     def _element(self, w: BitWriter, node: Node, f: FieldDef, value, depth: int):
         if f.type == "MFNode":
@@ -1440,6 +1516,7 @@ class BifsEncoder:
 def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predictive: bool = False,
                   node_id_bits: int | None = None, gpac_compat: bool = False,
                   gpac_pad: bool = False, normal_policy: str = "refuse",
+                  pmf_fields: dict | None = None, pmf_intra_mode: int | None = None,
                   collect_stats: bool = False, stats_out: list | None = None):
     """Encode ``stream`` with MP4Box's config choices (:func:`config_for_stream`).
 
@@ -1447,9 +1524,11 @@ def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predicti
     one byte string per access unit.  ``use_names`` overrides every SceneReplace's useNames
     (MP4Box ``-def``).  With ``collect_stats`` the encoder's :class:`BifsStats` is appended to
     ``stats_out``."""
+    predictive = predictive or pmf_fields is not None
     cfg = config_for_stream(stream, use_names=bool(use_names), predictive=predictive,
                             node_id_bits=node_id_bits)
     enc = BifsEncoder(cfg, gpac_compat=gpac_compat, gpac_pad=gpac_pad, predictive=predictive,
+                      pmf_fields=pmf_fields, pmf_intra_mode=pmf_intra_mode,
                       normal_policy=normal_policy, collect_stats=collect_stats)
     aus = []
     for au in stream.access_units:

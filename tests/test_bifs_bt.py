@@ -471,3 +471,22 @@ def test_truncations_never_crash():
             read_bt(text[:cut], "cut")
         except ParseError as e:
             assert e.line is not None
+
+
+from hypothesis import strategies as st  # noqa: E402
+
+_PIECES = ["Group", "{", "}", "[", "]", "children", "DEF", "USE", "A", "B", "NULL", "Face",
+           "fap", "FAP", "open_jaw", "1", "-2.5e3", "0x1F", '"s"', '"', "AT", "100", "REPLACE",
+           "A.open_jaw", "BY", "ROUTE", "TO", "Coordinate", "point", ",", "#c\n", "\n", "TRUE",
+           "INSERT", "APPEND", "DELETE", "Transform", "translation", ".", "PROTO", "1.2.3"]
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(_PIECES), max_size=40))
+def test_random_token_soup_gives_parse_error_or_scene(pieces):
+    try:
+        doc = read_bt(" ".join(pieces), "soup")
+    except ParseError as e:
+        assert e.line is not None and e.column is not None
+    else:
+        assert write_bt(doc) is not None

@@ -277,3 +277,23 @@ def test_random_mutations_give_parse_errors_only():
             scene_from_json(obj)
         except ParseError:
             pass
+
+
+def test_documented_example_is_what_the_code_does():
+    doc_md = (Path(__file__).resolve().parents[1] / "docs" / "scene-json.md").read_text()
+    example = doc_md.split("## Example", 1)[1]
+    bt_text = example.split("```\n", 2)[1]
+    json_text = example.split("```json\n", 1)[1].split("```", 1)[0]
+    doc = read_bt(bt_text, "example.bt")
+    assert scene_to_json(doc.stream) == json.loads(json_text)
+    back, _ = scene_from_json(json.loads(json_text))
+    assert diff(back, doc.stream) is None
+    err = doc_md.split("## Errors", 1)[1].split("```\n", 2)[1].strip()
+    obj = scene_to_json(BifsStream(BifsConfig(), [AccessUnit(0, [
+        SceneReplace(Node("Group")),
+        NodeInsert(1, Node("Coordinate", {"point": [(0.0, 0.0, 0.0)] * 4}), -1)])]))
+    obj["access_units"][0]["commands"][1]["node"]["fields"]["point"][3] = [1, 2]
+    obj["access_units"][0]["commands"][1]["target"] = 1
+    with pytest.raises(ParseError) as ei:
+        scene_from_json(obj)
+    assert str(ei.value) == err

@@ -36,7 +36,9 @@ Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
-PROTO / EXTERNPROTO are rejected ("PROTO not supported").
+PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
+carried by BT (it is MP4Box's ``-def`` option): it reads as False.  A .wrl whose root is not one
+grouping node gets its root nodes wrapped in a Group (BT requires one SFTopNode root).
 
 The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` (nested dicts with
 a ``"_type"`` key, lists for ``[...]``); its scene ES_Descriptor's ``BIFSConfig`` /

@@ -431,7 +431,9 @@ def test_scene_inputs_go_to_the_bifs_tool(tmp_path, monkeypatch):
     scene.write_text("InitialObjectDescriptor {}\n")
     sj = tmp_path / "scene.json"
     sj.write_text('{"format": "fbacodec-scene", "version": 1}')
+    import fbacodec.tools
     monkeypatch.setitem(sys.modules, "fbacodec.tools.bifs_tool", None)   # as if missing
+    monkeypatch.delattr(fbacodec.tools, "bifs_tool", raising=False)
     for src in (scene, sj):
         out = tmp_path / "scene.bifs"
         assert_bad_input(run("encode", src, "-o", out), out, contains="not yet available")
@@ -444,7 +446,6 @@ def test_scene_inputs_go_to_the_bifs_tool(tmp_path, monkeypatch):
             return {"ok": 1}
 
     monkeypatch.setitem(sys.modules, "fbacodec.tools.bifs_tool", Fake)
-    import fbacodec.tools
     monkeypatch.setattr(fbacodec.tools, "bifs_tool", Fake, raising=False)
     res = assert_ok(run("encode", sj, "-o", tmp_path / "s.bifs", "--json"))
     assert json.loads(res.stdout) == {"ok": 1}

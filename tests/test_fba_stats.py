@@ -193,3 +193,53 @@ def test_bench_script_smoke():
     assert "vreng_sweep_bap101_v31.bap" in text
     assert any(name.startswith("BAP files") for name, _, _ in checks)
     assert all(ok in (True, False) for _, ok, _ in checks)
+
+
+# --- property: the accounting holds for any stream the encoder writes ------------------------------
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@st.composite
+def animations(draw):
+    n = draw(st.integers(1, 12))
+    face = body = None
+    which = draw(st.sampled_from(["face", "body", "both"]))
+    if which in ("face", "both"):
+        face = FapTrack.empty(n)
+        cols = draw(st.lists(st.integers(2, 67), min_size=1, max_size=6, unique=True))
+        face.mask[:, cols] = True
+        face.values[:, cols] = np.array(draw(st.lists(
+            st.lists(st.integers(-600, 600), min_size=len(cols), max_size=len(cols)),
+            min_size=n, max_size=n)))
+    if which in ("body", "both"):
+        body = BapTrack.empty(n)
+        cols = draw(st.lists(st.integers(0, 185), min_size=1, max_size=5, unique=True))
+        body.mask[:, cols] = True
+        body.values[:, cols] = np.array(draw(st.lists(
+            st.lists(st.integers(-300000, 300000), min_size=len(cols), max_size=len(cols)),
+            min_size=n, max_size=n)))
+    return Animation(face=face, body=body)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(anim=animations(), q=st.sampled_from([1, 3, 8]), period=st.sampled_from([None, 2, 5]),
+       ranges=st.sampled_from(["tight", "default"]), start_codes=st.booleans())
+def test_every_grouping_sums_for_encoded_streams(anim, q, period, ranges, start_codes):
+    from fbacodec.fba import FbaEncoderOptions, encode_fba
+    from fbacodec.tools.fba_stats import fba_stats
+    enc = encode_fba(anim, FbaEncoderOptions(fap_quant=q, bap_quant=q, intra_period=period,
+                                             ranges=ranges, plane_start_codes=start_codes))
+    s = fba_stats(enc.data)
+    assert s["total_bits"] == 8 * len(enc.data)
+    for g in GROUPINGS:
+        assert sum(s[g].values()) == s["total_bits"], g
+        assert "unaccounted" not in s[g]
+    assert s["frames"] == (anim.face or anim.body).nframes
+    assert s["coded_planes"] + s["skipped_frames"] == s["frames"]
+    assert s["intra_planes"] >= 1 and s["intra_planes"] == enc.report["intra_planes"]
+    assert (s["face"] is None) == (anim.face is None) and (s["body"] is None) == (anim.body is None)
+    assert sum(p["bits"] for p in s["planes"]) == s["by_plane_type"]["intra"] + \
+        s["by_plane_type"]["inter"]
+    format_stats(s)     # renders

@@ -490,3 +490,26 @@ def test_random_token_soup_gives_parse_error_or_scene(pieces):
         assert e.line is not None and e.column is not None
     else:
         assert write_bt(doc) is not None
+
+
+def test_write_names_and_iod_arguments():
+    t = Node("Transform", {"translation": (0.0, f32(0.1), 0.0)}, 1)
+    s = BifsStream(BifsConfig(), [AccessUnit(0, [SceneReplace(Node("Group", {"children": [t]}))]),
+                                  AccessUnit(40, [NodeDelete(1)], False)])
+    text = write_bt(s, names={"HEAD": 1})
+    assert "DEF HEAD Transform {" in text and "DELETE HEAD" in text
+    assert "translation 0 0.1 0" in text and not text.startswith("InitialObjectDescriptor")
+    cfg = BifsConfig(version=2, node_id_bits=5, pixel_metric=True, pixel_width=176,
+                     pixel_height=144)
+    text = write_bt(s, config=cfg)
+    assert text.startswith("InitialObjectDescriptor {\n objectDescriptorID 1\n")
+    assert " decSpecificInfo BIFSv2Config {\n" in text and "pixelWidth 176" in text
+    doc = read_bt(text)
+    assert doc.config == cfg and doc.names == {"N0": 1}
+    # the IOD of a document is kept; its BIFSConfig is replaced by the config written
+    wrap = load(GPAC / "reimport_wrapper.bt")
+    text = write_bt(s, config=BifsConfig(node_id_bits=1), iod=wrap.iod)
+    again = read_bt(text)
+    assert again.iod["esDescr"][0]["muxInfo"] == {"_type": "MuxInfo",
+                                                  "fileName": "fba_face_qp.nhnt"}
+    assert again.config == BifsConfig(node_id_bits=1)

@@ -321,7 +321,8 @@ def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.
 
     Turns face and body animation (.fap / .bap files, or frames JSON) into the MPEG-4 FBA
-    elementary stream (.fba) and back, and shows where the bits go.
+    elementary stream (.fba) and back, and shows where the bits go.  The same commands take
+    BIFS scenes (.bt / .wrl / scene JSON <-> .bifs / .nhnt).
 
     \b
     Examples:

@@ -68,6 +68,16 @@ class FbaDecoded:
     total_bits: int
 
 
+_INTRA_MODELS: dict[int, Model] = {}
+
+
+def _intra_model(n: int) -> Model:
+    """The non-adaptive (intra, §5.1) model of n symbols; it never changes, so one is shared."""
+    m = _INTRA_MODELS.get(n)
+    if m is None:
+        m = _INTRA_MODELS[n] = Model(n, False)
+    return m
+
 class _Part:
     """Decoder state of one part (§8)."""
 
@@ -322,7 +332,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
         sac.start()
         for k in (0, 1, 2):
             if is_intra:
-                s = sac.decode(Model(R[k] + 1, False))
+                s = sac.decode(_intra_model(R[k] + 1))
                 ve[k] = s if k != 2 else Qm.dequant(s, fq)
             else:
                 s = sac.decode(ve_models[k]) - R[k]
@@ -336,7 +346,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
         for k in (3, 4, 5, 6):
             quantised = k in (4, 6)
             if is_intra:
-                s = sac.decode(Model(R[k] + 1, False))
+                s = sac.decode(_intra_model(R[k] + 1))
                 ve[k] = Qm.dequant(s, fq) if quantised else s
             else:
                 s = sac.decode(ve_models[k]) - R[k]
@@ -381,7 +391,7 @@ def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
         imax = part.imax
         for i in active:
             lo = imin[i]
-            s = decode(Model(imax[i] - lo + 1, False))
+            s = decode(_intra_model(imax[i] - lo + 1))
             prev[i] = (s + lo) * steps[i] if steps[i] else s + lo
             g = group_of[i]
             f = sac.fetched

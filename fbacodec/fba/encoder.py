@@ -87,6 +87,16 @@ class FbaEncoded:
     symbols: list | None = None
 
 
+_INTRA_MODELS: dict[int, Model] = {}
+
+
+def _intra_model(n: int) -> Model:
+    """The non-adaptive (intra, §5.1) model of n symbols; it never changes, so one is shared."""
+    m = _INTRA_MODELS.get(n)
+    if m is None:
+        m = _INTRA_MODELS[n] = Model(n, False)
+    return m
+
 # -- per-part source preparation -------------------------------------------------------------
 
 def _levels(values: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -439,7 +449,7 @@ class _Encoder:
                 enc.start()
                 for kk in sub:
                     if kprev is None:
-                        m = Model(R[kk] + 1, False)
+                        m = _intra_model(R[kk] + 1)
                         s = e[kk]
                     else:
                         key = ("ve", kk)
@@ -459,7 +469,7 @@ class _Encoder:
             imax = rng[0]
             for i in act:
                 lo = imin[i]
-                m = Model(imax[i] - lo + 1, False)
+                m = _intra_model(imax[i] - lo + 1)
                 s = row[i] - lo
                 if rec is not None:
                     rec.append(((layout.name, i, serial), m.n, s, True))

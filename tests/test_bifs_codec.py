@@ -506,3 +506,73 @@ def test_gpac_pad_appends_a_byte_when_the_last_list_flag_is_in_the_last_byte():
         assert diff_nodes(g.commands[0].root, st.access_units[0].commands[0].root,
                           names=False) is None
     assert hits > 0
+
+
+def test_unset_bounds_quirk():
+    fdt = Node("FaceDefTransform", {"scaleDef": (2.0, 0.5, 1.5),
+                                    "faceSceneGraphNode": Node("Transform")})
+    q = qp(scaleQuant=True, scaleMin=-4.0, scaleMax=4.0)
+    root = Node("Group", {"children": [q, Node("Face", {"fdp": Node("FDP", {"faceDefTables": [
+        Node("FaceDefTables", {"faceDefTransform": [fdt]})]})})]})
+    st = stream([SceneReplace(root)])
+    with pytest.raises(EncodeError, match="4.7"):
+        encode_stream(st)
+    dec, _ = roundtrip(st, gpac_compat=True)
+    got = dec.access_units[0].commands[0].root.fields["children"][1].fields["fdp"] \
+        .fields["faceDefTables"][0].fields["faceDefTransform"][0]
+    assert got.fields["scaleDef"] == (0.0, 0.0, 0.0)      # range [max(0,-4), min(0,4)]
+
+
+def test_vector_mode_local_qp_quirk():
+    p = (0.3, -0.7, 0.9)
+    ql = qp(isLocal=True, position3DQuant=True, position3DMin=(-1.0,) * 3,
+            position3DMax=(1.0,) * 3, position3DNbBits=4)
+    kids = [ql] + [Node("Transform", {"translation": p}) for _ in range(7)]
+    st = stream([SceneReplace(Node("Group", {"children": kids}))])
+    dsi, oti, out = encode_stream(st)
+    dec = decode_stream(dsi, oti, [(0, out[0])])
+    ch = dec.access_units[0].commands[0].root.fields["children"]
+    rec4 = tuple(Q.dequantize(Q.quantize(c, -1, 1, 4), -1, 1, 4) for c in p)
+    assert ch[1].fields["translation"] == rec4
+    assert all(c.fields["translation"] == tuple(Q.f32(v) for v in p) for c in ch[2:])
+    # GPAC's decoder keeps the local QP for every following sibling of a vector-coded field:
+    # it reads the plain 32-bit floats of ch[2:] as 4-bit codes and goes astray
+    try:
+        g = decode_stream(dsi, oti, [(0, out[0])], gpac_compat=True)
+    except FbaCodecError:
+        return
+    assert diff(st, g, names=False, config=False) is not None
+
+
+def test_config_retry_other_version_and_v2_dsis():
+    cfg2 = BifsConfig(version=2, node_id_bits=2, use_predictive_mf_field=True)
+    d2 = encode_bifs_config(cfg2)
+    assert d2 == bytes.fromhex("440040")
+    assert decode_bifs_config(d2, 2) == cfg2
+    # a BIFSConfig signalled with OTI 2 does not end at the DSI's end as v2: GPAC's retry
+    cfg1 = BifsConfig(version=1, node_id_bits=3)
+    assert decode_bifs_config(encode_bifs_config(cfg1), 2) == cfg1
+    assert encode_bifs_config(BifsConfig(version=2, node_id_bits=3,
+                                         use_predictive_mf_field=True)) == bytes.fromhex("460040")
+    sized = BifsConfig(node_id_bits=4, pixel_metric=True, pixel_width=640, pixel_height=480)
+    assert decode_bifs_config(encode_bifs_config(sized), 1) == sized
+    st = stream([SceneReplace(Node("Group", {"children": [Node("Face", node_id=9)]}))])
+    assert config_for_stream(st).node_id_bits == 4
+    assert config_for_stream(st, node_id_bits=6).node_id_bits == 6
+    c = config_for_stream(st, predictive=True)
+    assert (c.version, c.use_predictive_mf_field) == (2, True)
+    with pytest.raises(BitstreamError):
+        decode_bifs_config(b"\x18", 1)
+    with pytest.raises(EncodeError):
+        encode_bifs_config(BifsConfig(version=1, use_predictive_mf_field=True))
+
+
+def test_random_bytes_v2_predictive_config():
+    cfg = BifsConfig(version=2, node_id_bits=3, use_predictive_mf_field=True)
+    rng = random.Random(7)
+    for _ in range(300):
+        d = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80)))
+        try:
+            BifsDecoder(cfg).decode_au(d)
+        except FbaCodecError:
+            pass

@@ -1448,6 +1448,12 @@ class BifsEncoder:
         comps = (value,) if sftype == "SFFloat" else tuple(value)
         if len(comps) != n:
             raise EncodeError(f"{where}: {sftype} needs {n} components, got {value!r}")
+        if not self.gpac_compat and any(not bmax[c] > bmin[c] for c in range(n)):
+            raise EncodeError(
+                f"{where}: the quantisation range [{bmin}, {bmax}] is empty, every value would "
+                f"decode to a bound (bifs.md §4.7: this node-table entry has unset bounds 0, 0); "
+                f"switch the QP's {Q.QP_FLAGS[cat][0]} off for this node, or use gpac_compat "
+                f"to reproduce GPAC's collapse")
         for c in range(n):
             w.write(Q.quantize(float(comps[c]), bmin[c], bmax[c], nbits), nbits)
 

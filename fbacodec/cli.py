@@ -240,7 +240,7 @@ def _bifs_tool(function: str):
 def _parse_animation(inp: Input):
     """An Animation from a .fap / .bap / frames JSON input."""
     from .animation import Animation
-    from .formats._asciiframes import decode_text
+    from .formats import decode_text
     text = decode_text(inp.data)
     if inp.kind == "fap":
         from .formats.fapfile import parse_fap
@@ -255,7 +255,7 @@ def _parse_animation(inp: Input):
 
 
 def _merge_animations(parts: list[tuple[Input, object]]):
-    """One Animation from several inputs: at most one face and one body, with the same frames."""
+    """One Animation from several inputs: at most one face and one body."""
     from .animation import Animation
     face = body = None
     face_src = body_src = None

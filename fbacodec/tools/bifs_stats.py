@@ -71,10 +71,16 @@ class _StatsDecoder(BifsDecoder):
         q0 = self.stats.quantised_bits
         values = super()._pmf(r, node, f, pos)
         self.pmf_quantised += self.stats.quantised_bits - q0
-        d = self.pmf_fields.setdefault((node.type, f.name), {"fields": 0, "values": 0, "bits": 0})
+        d = self.pmf_fields.setdefault((node.type, f.name), {"fields": 0, "values": 0, "bits": 0,
+                                                             "intra_modes": {}})
         d["fields"] += 1
         d["values"] += len(values)
         d["bits"] += r.pos - pos
+        # the header just read (bifs.md 5.2): isPredictive, nbBits u(5), numFields, intraMode u(2)
+        bits = r.bits
+        nb = _uint(bits, pos + 1, 5)
+        mode = str(_uint(bits, pos + 6 + nb, 2))
+        d["intra_modes"][mode] = d["intra_modes"].get(mode, 0) + 1
         return values
 
     def _field(self, r, node, f, depth):
@@ -87,6 +93,13 @@ class _StatsDecoder(BifsDecoder):
         acc[0] += st.quantised_bits - q0
         acc[1] += st.raw_bits - r0
         return value
+
+
+def _uint(bits, pos: int, n: int) -> int:
+    v = 0
+    for b in bits[pos:pos + n].tolist():
+        v = 2 * v + int(b)
+    return v
 
 
 def _union_bits(spans: list[tuple[int, int]]) -> int:

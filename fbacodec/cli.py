@@ -137,19 +137,25 @@ class Input:
 
 
 def _json_kind(data: bytes, name: str) -> str:
-    m = _FORMAT_KEY.search(data[:4096])
-    fmt = m.group(1).decode("utf-8", "replace") if m else None
-    if fmt is None:
-        try:
-            doc = json.loads(data.decode("utf-8-sig"))
-        except (UnicodeDecodeError, ValueError, RecursionError):
-            raise CliError(f"{name}: not valid JSON") from None
+    """``frames`` or ``scene`` from the top-level ``"format"`` key of a JSON input.  Invalid JSON
+    whose text still names a known format goes to that format's reader, which reports the error
+    with its line and column."""
+    try:
+        doc = json.loads(data.decode("utf-8-sig"))
         fmt = doc.get("format") if isinstance(doc, dict) else None
+    except UnicodeDecodeError:
+        raise CliError(f"{name}: not valid JSON (not UTF-8 text)") from None
+    except (ValueError, RecursionError) as e:
+        m = _FORMAT_KEY.search(data[:4096])
+        fmt = m.group(1).decode("utf-8", "replace") if m else None
+        if fmt not in JSON_FORMATS:
+            where = f" at line {e.lineno} column {e.colno}" if hasattr(e, "lineno") else ""
+            raise CliError(f"{name}: not valid JSON{where}") from None
     if fmt in JSON_FORMATS:
         return JSON_FORMATS[fmt]
     known = ", ".join(f'"{k}"' for k in JSON_FORMATS)
     raise CliError(f"{name}: JSON without a known \"format\" key (expected one of {known}, "
-                   f"found {json.dumps(fmt)})")
+                   f"found {json.dumps(fmt)[:60]})")
 
 
 def _sniff_ascii(data: bytes) -> str | None:

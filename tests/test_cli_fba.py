@@ -487,3 +487,19 @@ def test_scene_round_trip_through_the_real_bifs_tool(tmp_path):
     assert run("encode", tmp_path / "s.json", "-o", tmp_path / "t.bifs",
                "--intra-period", "5").exit_code == 2
     assert not (tmp_path / "t.bifs").exists()
+
+
+def test_json_inputs_are_told_apart_by_their_format_key(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "fbacodec-frames", "version": 1,\n "face": {"frames": [}\n')
+    line = assert_bad_input(run("encode", bad, "-o", tmp_path / "x.fba"), tmp_path / "x.fba")
+    assert "bad.json:2" in line             # the frames reader's positioned error
+    junk = tmp_path / "junk.json"
+    junk.write_text("{nope")
+    assert_bad_input(run("encode", junk, "-o", tmp_path / "x.fba"), contains="not valid JSON")
+    nested = tmp_path / "nested.json"      # a "format" key that is not the top-level one
+    nested.write_text('{"info": {"format": "fbacodec-frames"}, "format": "other"}')
+    assert_bad_input(run("encode", nested, "-o", tmp_path / "x.fba"), contains='"other"')
+    arr = tmp_path / "arr.json"
+    arr.write_text("[1, 2]")
+    assert_bad_input(run("encode", arr, "-o", tmp_path / "x.fba"), contains="format")

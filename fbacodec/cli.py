@@ -102,9 +102,19 @@ def _check_output_path(path: str, option: str = "output") -> None:
 def _write_outputs(outputs: list[tuple[str, bytes | str]]) -> None:
     """Write every (path, content) pair atomically; all content is already computed."""
     for path, content in outputs:
+        if path == "-" and isinstance(content, bytes) and _stdout_is_terminal():
+            raise CliError("refusing to write binary data to a terminal; redirect stdout or "
+                           "give -o FILE")
         mode = "wb" if isinstance(content, bytes) else "w"
         with atomic_output(path, mode) as f:
             f.write(content)
+
+
+def _stdout_is_terminal() -> bool:
+    try:
+        return sys.stdout.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 # --------------------------------------------------------------------------------------------

@@ -511,3 +511,49 @@ def test_no_binary_on_a_terminal(face_body, monkeypatch):
     res = run("encode", face_body / "face.fap", "-o", "-")
     assert_bad_input(res, contains="terminal")
     assert res.stdout_bytes == b""
+
+
+# --- the project's FBA test vectors through the CLI ---------------------------------------------
+
+VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "fba"
+
+
+def _vectors():
+    manifest = VECTORS / "manifest.json"
+    if not manifest.exists():
+        return []
+    return json.loads(manifest.read_text())["vectors"]
+
+
+def _cli_options(opt: dict) -> list[str]:
+    args = ["--fap-quant", str(opt["fap_quant"]), "--bap-quant", str(opt["bap_quant"]),
+            "--ranges", opt["ranges"], "--bap-steps", opt["bap_step_table"]]
+    if opt.get("intra_period"):
+        args += ["--intra-period", str(opt["intra_period"])]
+    if opt.get("kbps"):
+        args += ["--kbps", str(opt["kbps"])]
+    if not opt.get("skip", True):
+        args.append("--no-skip")
+    if opt.get("plane_start_codes"):
+        args.append("--plane-start-codes")
+    return args
+
+
+@pytest.mark.parametrize("vec", _vectors(), ids=lambda v: v["name"])
+def test_vectors_through_the_cli(vec, tmp_path):
+    name = vec["name"]
+    fba = VECTORS / f"{name}.fba"
+    out = tmp_path / f"{name}.fba"
+    assert_ok(run("encode", VECTORS / f"{name}.source.json", "-o", out,
+                  *_cli_options(vec["options"])))
+    assert out.read_bytes() == fba.read_bytes(), "the CLI writes the vector's exact bytes"
+    dec = tmp_path / f"{name}.json"
+    assert_ok(run("decode", fba, "-o", dec, "--bap-steps", vec["options"]["bap_step_table"]))
+    got, want = read_frames_json(dec), read_frames_json(VECTORS / f"{name}.decoded.json")
+    for attr in ("face", "body"):
+        a, b = getattr(got, attr), getattr(want, attr)
+        assert (a is None) == (b is None) and (a is None or a.equals(b)), attr
+    st = json.loads(assert_ok(run("stats", fba, "--json")).stdout)
+    assert st["total_bits"] == 8 * fba.stat().st_size
+    for g in ("by_kind", "by_plane_type", "by_stream", "by_group"):
+        assert sum(st[g].values()) == st["total_bits"]

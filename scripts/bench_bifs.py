@@ -1,0 +1,198 @@
+#!/usr/bin/env python3
+"""Benchmark the BIFS scene codec on a synthetic face model (issue 3, "What it must show").
+
+The scene is ``fbacodec.models.synthetic_face(N)`` (default N = 10,000 mesh vertices, 84 feature
+points, deformation tables for all 66 low-level FAPs), coded three ways:
+
+* BIFS without quantisation;
+* BIFS with a QuantizationParameter (position3D 14 bits over the bounds, texture coordinates
+  12 bits, normalQuant FALSE) scoped to faceSceneGraph;
+* the same with predictive MF fields (BIFSv2Config usePredictiveMFField; the mesh Coordinates
+  DEF'd in carriers and USE'd, ``pmf_layout``, so the points can be coded predictively too).
+
+Encode and decode times are the best of ``--repeat`` runs of ``encode_stream`` /
+``decode_stream`` (the whole access unit, config included), sizes are ``.bifs`` files.  For
+comparison, the same scene's numbers as raw arrays (float32 for every float component, int32
+for every integer, UTF-8 for strings, one byte per bool: the sum of the array bytes), and the
+BT text, each plain, under gzip -9 and under xz -9e (Python's zlib/lzma with the same
+settings: deflate level 9, LZMA2 preset 9 | EXTREME).
+
+    python scripts/bench_bifs.py              # table
+    python scripts/bench_bifs.py --json       # machine-readable
+    python scripts/bench_bifs.py -n 2000      # a smaller face
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import lzma
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fbacodec.bifs import nodetables as nt  # noqa: E402
+from fbacodec.bifs.bt import write_bt  # noqa: E402
+from fbacodec.bifs.codec import decode_stream, encode_stream  # noqa: E402
+from fbacodec.bifs.container import write_bifs_file  # noqa: E402
+from fbacodec.bifs.scene import Node  # noqa: E402
+from fbacodec.models import synthetic_face  # noqa: E402
+
+TARGET_S = 2.0
+
+
+def raw_arrays(stream) -> dict[str, bytes]:
+    """The scene's values as raw arrays, one per (node type, field): float32 / int32 / UTF-8 /
+    one byte per bool, in scene order (each DEF'd node once)."""
+    parts: dict[str, list] = {}
+    seen: set[int] = set()
+
+    def add(key, arr: bytes):
+        parts.setdefault(key, []).append(arr)
+
+    def walk(node: Node):
+        if id(node) in seen:
+            return
+        seen.add(id(node))
+        nd = nt.node_def(node.type)
+        for name, value in node.fields.items():
+            f = nd.field(name)
+            key = f"{node.type}.{name}"
+            sf = f.sftype
+            values = value if f.is_mf else [value]
+            if sf == "SFNode":
+                for v in values:
+                    if v is not None:
+                        walk(v)
+            elif sf in ("SFInt32",):
+                add(key, np.asarray(values, dtype=">i4").tobytes())
+            elif sf == "SFBool":
+                add(key, bytes(int(bool(v)) for v in values))
+            elif sf in ("SFString", "SFURL"):
+                add(key, b"".join(str(v).encode("utf-8") for v in values))
+            elif sf == "SFTime":
+                add(key, np.asarray(values, dtype=">f8").tobytes())
+            else:
+                add(key, np.asarray(values, dtype=">f4").tobytes())
+
+    for au in stream.access_units:
+        for cmd in au.commands:
+            root = getattr(cmd, "root", None)
+            if root is not None:
+                walk(root)
+    return {k: b"".join(v) for k, v in parts.items()}
+
+
+def _best(fn, repeat: int):
+    best, out = None, None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        dt = time.perf_counter() - t
+        best = dt if best is None else min(best, dt)
+    return best, out
+
+
+def bench_variant(name: str, stream, repeat: int, **opts) -> dict:
+    enc_s, (dsi, oti, aus) = _best(lambda: encode_stream(stream, **opts), repeat)
+    items = [(au.time, data, au.is_rap) for au, data in zip(stream.access_units, aus)]
+    dec_s, _ = _best(lambda: decode_stream(dsi, oti, items, timescale=stream.timescale), repeat)
+    data = write_bifs_file(oti, dsi, stream.timescale, items)
+    return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 3),
+            "decode_s": round(dec_s, 3), "oti": oti,
+            "gzip9_bytes": len(gzip.compress(data, 9)),
+            "xz9e_bytes": len(lzma.compress(data, preset=9 | lzma.PRESET_EXTREME))}
+
+
+def _scene_facts(stream) -> dict:
+    root = stream.access_units[0].commands[0].root
+    face = root.fields["children"][0]
+    fdp = face.fields["fdp"]
+    graph = [n for n in fdp.fields["faceSceneGraph"] if n.type == "Transform"][0]
+    ifs = [c for c in graph.fields["children"]
+           if c.type == "Shape" and "coordIndex" in c.fields["geometry"].fields][0]
+    geo = ifs.fields["geometry"]
+    meshes = fdp.fields.get("faceDefTables", [])
+    entries = sum(len(m.fields["coordIndex"]) for t in meshes for m in t.fields.get("faceDefMesh", []))
+    disp = sum(len(m.fields["displacements"]) for t in meshes
+               for m in t.fields.get("faceDefMesh", []))
+    return {"mesh_vertices": len(geo.fields["coord"].fields["point"]),
+            "triangles": len(geo.fields["coordIndex"]) // 4,
+            "feature_points": len(fdp.fields["featurePointsCoord"].fields["point"]),
+            "face_def_tables": len(meshes), "face_def_mesh_vertex_entries": entries,
+            "face_def_mesh_displacements": disp}
+
+
+def run(n: int, repeat: int) -> dict:
+    plain = synthetic_face(n)
+    quant = synthetic_face(n, quantised=True)
+    quant_pmf = synthetic_face(n, quantised=True, pmf_layout=True)
+    rows = [bench_variant("BIFS, no quantisation", plain, repeat),
+            bench_variant("BIFS, quantised", quant, repeat),
+            bench_variant("BIFS, quantised + predictive", quant_pmf, repeat, predictive=True)]
+    arrays = raw_arrays(plain)
+    blob = b"".join(arrays.values())
+    bt = write_bt(plain, config=plain.config).encode("utf-8")
+    refs = {
+        "raw float32/int32 arrays": len(blob),
+        "raw arrays, gzip -9": len(gzip.compress(blob, 9)),
+        "raw arrays, xz -9e": len(lzma.compress(blob, preset=9 | lzma.PRESET_EXTREME)),
+        "BT text": len(bt),
+        "BT text, gzip -9": len(gzip.compress(bt, 9)),
+        "BT text, xz -9e": len(lzma.compress(bt, preset=9 | lzma.PRESET_EXTREME)),
+    }
+    worst_enc = max(r["encode_s"] for r in rows)
+    worst_dec = max(r["decode_s"] for r in rows)
+    return {"scene": f"synthetic_face({n})", "facts": _scene_facts(plain), "repeat": repeat,
+            "bifs": rows, "references": refs,
+            "largest_arrays": dict(sorted(((k, len(v)) for k, v in arrays.items()),
+                                          key=lambda kv: -kv[1])[:6]),
+            "target_s": TARGET_S, "encode_target_met": worst_enc < TARGET_S,
+            "decode_target_met": worst_dec < TARGET_S}
+
+
+def format_table(res: dict) -> str:
+    f = res["facts"]
+    raw = res["references"]["raw float32/int32 arrays"]
+    lines = [f"{res['scene']}: {f['mesh_vertices']:,} mesh vertices, {f['triangles']:,} "
+             f"triangles, {f['feature_points']} feature points, {f['face_def_tables']} "
+             f"FaceDefTables ({f['face_def_mesh_vertex_entries']:,} vertex entries, "
+             f"{f['face_def_mesh_displacements']:,} displacements); best of {res['repeat']}",
+             "",
+             f"{'coding':<34}{'bytes':>11}{'vs raw':>8}{'encode s':>10}{'decode s':>10}"
+             f"{'gzip -9':>10}{'xz -9e':>10}"]
+    for r in res["bifs"]:
+        lines.append(f"{r['variant']:<34}{r['bytes']:>11,}{r['bytes'] / raw:>8.2f}"
+                     f"{r['encode_s']:>10.3f}{r['decode_s']:>10.3f}{r['gzip9_bytes']:>10,}"
+                     f"{r['xz9e_bytes']:>10,}")
+    for k, v in res["references"].items():
+        lines.append(f"{k:<34}{v:>11,}{v / raw:>8.2f}")
+    lines.append("")
+    lines.append("largest raw arrays: " + ", ".join(f"{k} {v:,}" for k, v in
+                                                    res["largest_arrays"].items()))
+    ok = res["encode_target_met"] and res["decode_target_met"]
+    lines.append(f"target: encode and decode each under {res['target_s']:g} s: "
+                 f"{'met' if ok else 'NOT met'}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-n", "--vertices", type=int, default=10000, help="face mesh vertices")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per timing (best is kept)")
+    ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    args = ap.parse_args(argv)
+    res = run(args.vertices, max(1, args.repeat))
+    print(json.dumps(res, indent=1) if args.json else format_table(res), end="" if not args.json
+          else "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

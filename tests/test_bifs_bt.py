@@ -513,3 +513,22 @@ def test_write_names_and_iod_arguments():
     assert again.iod["esDescr"][0]["muxInfo"] == {"_type": "MuxInfo",
                                                   "fileName": "fba_face_qp.nhnt"}
     assert again.config == BifsConfig(node_id_bits=1)
+
+
+def test_names_bt_cannot_carry_fall_back_to_auto_names():
+    from fbacodec.errors import FormatWarning
+    kids = [Node("WorldInfo", {}, 1, "two words"), Node("WorldInfo", {}, 2, "TO"),
+            Node("WorldInfo", {}, 3, "N7"), Node("WorldInfo", {}, 4, "ok"),
+            Node("WorldInfo", {}, 5, "ok"), Node("WorldInfo", {}, 6, "a=b")]
+    s = BifsStream(BifsConfig(node_id_bits=3), [AccessUnit(0, [SceneReplace(
+        Node("Group", {"children": kids}))])])
+    with pytest.warns(FormatWarning) as rec:
+        text = write_bt(s)
+    msgs = [str(r.message) for r in rec]
+    assert len(msgs) == 4
+    assert "'two words' of node ID 1 is not a BT name; written as N0" in msgs[0]
+    assert "'N7' of node ID 3 would mean ID 8" in msgs[2]
+    assert "'ok' of node ID 5 already names ID 4" in msgs[3]
+    doc = read_bt(text)
+    assert doc.names == {"N0": 1, "N1": 2, "N2": 3, "ok": 4, "N4": 5, "a=b": 6}
+    assert diff(s, doc.stream, names=False, config=False) is None

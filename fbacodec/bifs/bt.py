@@ -52,10 +52,11 @@ from __future__ import annotations
 import math
 import re
 import struct
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Iterable
 
-from ..errors import EncodeError, ParseError
+from ..errors import EncodeError, FormatWarning, ParseError
 from . import nodetables as nt
 from .scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -73,6 +74,11 @@ _AUTO_ROUTE = re.compile(r"R(\d+)\Z")
 _NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\Z")
 _INT = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|\d+)\Z")
 _DELIMS = set(' \t\r\n\f\v,{}[]"#')
+_NAME = re.compile(r'[^\s\d+\-.,{}\[\]"#][^\s.,{}\[\]"#]*\Z')
+_RESERVED = {"DEF", "USE", "NULL", "TRUE", "FALSE", "true", "false", "ROUTE", "TO", "AT", "RAP",
+             "BY", "IN", "REPLACE", "INSERT", "APPEND", "DELETE", "XDELETE", "GLOBALQP", "SCENE",
+             "LAST", "END", "PROTO", "EXTERNPROTO", "MULTIPLEREPLACE", "MULTIPLEINDREPLACE",
+             "XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE", "InitialObjectDescriptor"}
 
 
 # --- float32 helpers (shared with scenejson) ------------------------------------------------
@@ -160,7 +166,7 @@ def _tokenize(text: str, source: str) -> tuple[list[_Tok], list[tuple[str, int, 
             comment = text[i + 1:j].strip()
             if comment.startswith("fbacodec:ids"):
                 for item in comment[len("fbacodec:ids"):].split():
-                    name, _, num = item.partition("=")
+                    name, _, num = item.rpartition("=")
                     if not name or not num.isdigit() or int(num) < 1:
                         raise ParseError(f"bad fbacodec:ids entry {item!r}, expected NAME=ID",
                                          source=source, line=line, column=col)
@@ -1008,12 +1014,36 @@ class _Writer:
         self.written: set[int] = set()      # id() of nodes already written since SceneReplace
         self.def_order: list[tuple[str, int]] = []
         self.route_names: dict[int, str] = {}
+        self.name_ids: dict[str, int] = {}        # node names written -> their ID
+        self.route_name_ids: dict[str, int] = {}
 
     def route_name(self, route_id: int) -> str:
         return self.route_names.get(route_id) or f"R{route_id - 1}"
 
     def name_of(self, node_id: int) -> str:
         return self.id_names.get(node_id) or auto_name(node_id)
+
+    def usable(self, name: str | None, num: int, auto: re.Pattern = _AUTO_NODE,
+               what: str = "node") -> str | None:
+        """``name`` if BT can carry it for ID ``num``, else None (with a FormatWarning)."""
+        if not name:
+            return None
+        m = auto.match(name)
+        names = self.name_ids if auto is _AUTO_NODE else self.route_name_ids
+        bad = None
+        if not _NAME.match(name) or name in _RESERVED:
+            bad = "is not a BT name"
+        elif m and int(m.group(1)) + 1 != num:
+            bad = f"would mean ID {int(m.group(1)) + 1}"
+        elif names.get(name, num) != num:
+            bad = f"already names ID {names[name]}"
+        if bad:
+            warnings.warn(f"DEF name {name!r} of {what} ID {num} {bad}; written as "
+                          f"{auto_name(num) if auto is _AUTO_NODE else f'R{num - 1}'}",
+                          FormatWarning, stacklevel=4)
+            return None
+        names[name] = num
+        return name
 
     def node_text(self, node: Node | None, indent: int, prefix: str) -> None:
         pad = " " * indent
@@ -1025,9 +1055,10 @@ class _Writer:
             return
         head = node.type
         if node.node_id is not None:
-            name = node.name or self.id_names.get(node.node_id) or auto_name(node.node_id)
-            if node.name:
-                self.id_names[node.node_id] = node.name
+            own = self.usable(node.name, node.node_id)
+            name = own or self.id_names.get(node.node_id) or auto_name(node.node_id)
+            if own:
+                self.id_names[node.node_id] = own
             self.written.add(id(node))
             self.def_order.append((name, node.node_id))
             head = f"DEF {name} {node.type}"
@@ -1065,8 +1096,9 @@ class _Writer:
         pad = " " * indent
         d = ""
         if r.route_id is not None:
-            if r.name:
-                self.route_names[r.route_id] = r.name
+            own = self.usable(r.name, r.route_id, _AUTO_ROUTE, "route")
+            if own:
+                self.route_names[r.route_id] = own
             d = f"DEF {self.route_name(r.route_id)} "
         return (f"{pad}{keyword.replace('ROUTE', d + 'ROUTE')} {self.name_of(r.out_node)}."
                 f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
@@ -1200,7 +1232,10 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         m = _AUTO_NODE.match(n)
         if not (m and int(m.group(1)) + 1 == i):
             id_names.setdefault(i, n)
-    w = _Writer(id_names)
+    w = _Writer({})
+    for i, n in id_names.items():
+        if w.usable(n, i):
+            w.id_names[i] = n
     body: list[str] = []
     types: dict[int, str] = {}
 

@@ -390,3 +390,32 @@ def test_unknown_scene_kind(tmp_path):
         load_scene(tmp_path / "x.obj")
     with pytest.raises(SceneFileError, match="cannot read"):
         load_scene(tmp_path / "absent.bifs")
+
+
+# --- through the command line ---------------------------------------------------------------
+
+def test_cli_end_to_end(tmp_path, monkeypatch):
+    from click.testing import CliRunner
+    from fbacodec.cli import cli
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "f.bt").write_text(write_bt(synthetic_face(80, quantised=True)))
+    run = CliRunner().invoke
+    r = run(cli, ["encode", "f.bt", "-o", "f.nhnt", "--predictive", "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["oti"] == 2 and (tmp_path / "f.media").is_file()
+    r = run(cli, ["decode", "f.nhnt", "-o", "f.json"])
+    assert r.exit_code == 0, r.output
+    r = run(cli, ["encode", "f.json", "-o", "f.bifs", "--use-names"])
+    assert r.exit_code == 0, r.output
+    r = run(cli, ["stats", "f.bifs", "--json"])
+    assert r.exit_code == 0, r.output
+    st = json.loads(r.output)
+    assert st["total_bits"] == 8 * (tmp_path / "f.bifs").stat().st_size
+    r = run(cli, ["stats", "f.bifs"])
+    assert r.exit_code == 0 and "deformation tables" in r.output
+    # bad input: one error line, exit 1, no output file
+    (tmp_path / "t.bifs").write_bytes((tmp_path / "f.bifs").read_bytes()[:60])
+    before = _files(tmp_path)
+    r = run(cli, ["decode", "t.bifs", "-o", "t.json"])
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert _files(tmp_path) == before

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field as dc_field
 from typing import Sequence
 
 import numpy as np
+from bitarray import bitarray
 
 from ..bits import BitReader, BitWriter, bitsize
 from ..entropy.sac import TOP, Model, SacDecoder, SacEncoder
@@ -108,25 +109,37 @@ class PmfContext:
 
 @dataclass
 class PmfSegment:
-    """One arithmetic segment whose decoder look-ahead reaches past it (bifs.md 5.6).
+    """A rewind of the decoder ("AA end"/"AA leave") after a segment or an intra flag, whose
+    look-ahead may reach past the field (bifs.md 5.4, 5.6).
 
-    ``end``: bit offset (in the writer) just after the segment; ``tail_zeros``: the encoder's
-    zero counter there (T); ``window``: 14 (AA end) or 16 (AA leave of intraMode 2)."""
+    ``end``: bit offset (in the writer) just after the segment / flag; ``tail_zeros``: the
+    encoder's zero counter there (T; 0 after a flag); ``window``: the look-ahead bits the
+    decoder has fetched beyond ``end`` (14 for AA end, 16 for AA leave); ``final``: the last
+    rewind of the field."""
 
     end: int
     tail_zeros: int
     window: int
+    final: bool = True
 
     def trips(self, bits, end: int | None = None) -> bool:
-        """True if GPAC's decoder hits a zero run of 22 in this segment's look-ahead, given the
-        bits that follow (``bits``: bitarray of the AU; past ``end`` (default its length) the
-        decoder reads 0)."""
+        """True if GPAC's decoder misreads this rewind given the bits that follow (``bits``:
+        bitarray of the AU; past ``end``, default its length, the decoder reads 0):
+
+        * a zero run of 22 in the look-ahead (T + min(L, window - 1) >= 22, L = zero bits
+          after ``end``): a failed fetch or a stuffing bit swallowed (bifs.md 5.6);
+        * a rewind that is not the field's last one with look-ahead bits past the end of the
+          AU: GPAC's skip counter is never reset within a field, so every later rewind would
+          move back too little (bifs.md 5.4).
+        """
+        stop = len(bits) if end is None else end
+        if not self.final and self.end + self.window > stop:
+            return True
         need = ZMAX - self.tail_zeros           # zero look-ahead bits that make it trip
         if need <= 0:
             return True
         if need > self.window - 1:
             return False
-        stop = len(bits) if end is None else end
         lo = self.end
         hi = min(lo + need, stop)
         if hi > lo and bits.find(1, lo, hi) >= 0:
@@ -146,6 +159,9 @@ class PmfEncodeResult:
     start: int                     # writer offset of the field (after isPredictive)
     end: int                       # writer offset after the field
     segments: list                 # PmfSegment whose look-ahead leaves the field (check per AU)
+    layout: list = dc_field(default_factory=list)
+    # (kind, offset just after it) for every segment and intra flag: "seg" (intraModes 0/1),
+    # "seg2" (a predicted value of intraMode 2), "flag1" (an intraMode 2 intra flag)
 
 
 # --- look-ahead checks (bifs.md 5.6) ----------------------------------------------------------
@@ -159,17 +175,16 @@ def lookahead_failures(bits, segments: Sequence[PmfSegment], end: int | None = N
 
 def padding_fix(bits, segments: Sequence[PmfSegment], used_bits: int) -> int | None:
     """How many 0xFF bytes to append after the zero byte-alignment of an AU whose command
-    frame ends at bit ``used_bits`` so that no look-ahead trips: 0 if none is needed with the
-    AU as written (zero padding, nothing appended), 1 if one FF fixes it, None if no padding
-    can (the field must be re-coded: plainly or with other parameters)."""
+    frame ends at bit ``used_bits`` so that no rewind of ``segments`` trips: 0 if the AU as
+    written (zero padding, nothing appended) is fine, 1..3 if that many FF bytes fix it, None
+    if no padding can (the field must be re-coded: plainly or with other parameters)."""
     aligned = (used_bits + 7) // 8 * 8
-    payload = bits[:used_bits]
-    padded = payload + [0] * (aligned - used_bits)
-    if not lookahead_failures(padded, segments):
-        return 0
-    with_ff = padded + [1] * 8
-    if not lookahead_failures(with_ff, segments):
-        return 1
+    padded = bits[:used_bits] + bitarray(aligned - used_bits)
+    padded[used_bits:] = 0
+    for k in range(4):
+        if not lookahead_failures(padded, segments):
+            return k
+        padded.extend([1] * 8)
     return None
 
 
@@ -289,8 +304,8 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
     Returns the field values: ints (offset applied) for integer fields, float32 values
     (ncomp 1) or tuples of float32 values, reconstructed with :func:`quant.pmf_dequantize`.
     On return ``reader.pos`` is just after the field, where GPAC resumes.  ``info`` (a dict),
-    if given, receives the coding parameters: ``intra_mode``, ``n``, ``comp_nbits``,
-    ``comp_min``, ``intra_interval``, ``intra_at``, ``updates``, ``codes``, ``segments``
+    if given, receives the coding parameters: ``intra_mode``, ``n``, the initial ``comp_nbits``,
+    ``comp_min`` and ``intra_interval`` (later values are in ``updates``), ``intra_at``, ``updates``, ``codes``, ``segments``
     (reader offsets after each rewind), ``skip``, ``start``, ``end``.
     Bad streams raise a positioned :class:`BitstreamError` (EndOfStreamError when truncated).
     """
@@ -317,21 +332,18 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
     if mode != 3:
         comp_nbits = _read_comp_nbits(r)
         comp_min = _read_comp_min(r, ctx)
-    # cheap plausibility check before allocating: the intra values must be in the AU
-    if mode == 1 and qn * ncomp and (n - 1) // interval * (1 + qn * ncomp) > r.remaining() + 64:
-        raise r.error("predictive MF field: numFields/intraInterval need more intra bits than "
-                      "the access unit holds", pos=npos, found=n)
+    init = (comp_nbits, list(comp_min), interval)
     bof = [ctx.bound_of(c) for c in range(ncomp)]
     models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
-    codes = np.zeros((n, ncomp), dtype=np.int64)
-    zero_rows = set()
+    rows = [None] * n
     intra_at = []
     updates = []
     segments = []
 
     def intra(k):
-        for c in range(ncomp):
-            codes[k, c] = r.read(qn, "intra value")
+        row = [r.read(qn, "intra value") for _ in range(ncomp)]
+        rows[k] = row
+        return row
 
     def update(k):
         nonlocal interval, comp_nbits, comp_min, models
@@ -348,69 +360,87 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
         models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
         updates.append([k, upd])
 
-    intra(0)
+    def truncated():
+        return EndOfStreamError("truncated: predictive MF field arithmetic data runs past the "
+                                "end of the access unit", r.end, what=r.what)
+
+    prev = intra(0)
     aa = _AADecoder(r)
     if n > 1:
         aa.begin()
-    prev = codes[0].tolist()
     last_intra = True
     dec = aa.decode
-    for k in range(1, n):
-        if mode == 0 or (mode == 1 and k % interval):
-            cur = [prev[c] + dec(models[bof[c]]) + comp_min[bof[c]] for c in range(ncomp)]
-            codes[k] = cur
-            prev = cur
-            last_intra = False
-            if aa.skip > W_LEAVE:
-                raise EndOfStreamError("truncated: predictive MF field arithmetic data runs past "
-                                       "the end of the access unit", r.end, what=r.what)
-        elif mode == 1:
-            aa.rewind(W_END, "segment")
-            segments.append(r.pos)
-            if r.read(1, "updateFlag"):
-                update(k)
-            intra(k)
-            intra_at.append(k)
-            prev = codes[k].tolist()
-            last_intra = True
-            if k < n - 1:
-                aa.begin()
-        elif mode == 2:
+    k = 1
+    if mode == 3:
+        # nothing is read: GPAC leaves the elements at 0 (the AA start/end pair remains)
+        last_intra = n == 1
+        k = n
+    while k < n:
+        if mode == 2:
             if aa.flag():
                 aa.rewind(W_LEAVE, "segment")
                 if r.read(1, "updateFlag"):
                     update(k)
-                intra(k)
+                prev = intra(k)
                 intra_at.append(k)
-                prev = codes[k].tolist()
                 last_intra = True
                 if k < n - 1:
                     aa.begin()
             else:
-                cur = [prev[c] + dec(models[bof[c]]) + comp_min[bof[c]] for c in range(ncomp)]
-                codes[k] = cur
-                prev = cur
+                prev = [prev[c] + dec(models[bof[c]]) + comp_min[bof[c]] for c in range(ncomp)]
+                rows[k] = prev
                 aa.restart()
                 last_intra = False
                 if aa.skip > W_LEAVE:
-                    raise EndOfStreamError("truncated: predictive MF field arithmetic data runs "
-                                           "past the end of the access unit", r.end, what=r.what)
-        else:       # intraMode 3: nothing is read, GPAC leaves the elements at 0
-            zero_rows.add(k)
-            last_intra = False
+                    raise truncated()
+            k += 1
+            continue
+        if mode == 1 and k % interval == 0:
+            aa.rewind(W_END, "segment")
+            segments.append(r.pos)
+            if r.read(1, "updateFlag"):
+                update(k)
+            prev = intra(k)
+            intra_at.append(k)
+            last_intra = True
+            if k < n - 1:
+                aa.begin()
+            k += 1
+            continue
+        # a stretch of predicted values (up to the next intra value of intraMode 1)
+        stop = n if mode == 0 else min(n, (k // interval + 1) * interval)
+        cm = [comp_min[bof[c]] for c in range(ncomp)]
+        if comp_nbits == 0:
+            # one-symbol models cost no bits and never change: cur = prev + compMin
+            steps = np.arange(1, stop - k + 1, dtype=np.int64)[:, None] * np.asarray(cm)
+            rows[k:stop] = (np.asarray(prev, dtype=np.int64) + steps).tolist()
+            prev = rows[stop - 1]
+        else:
+            mb = [models[bof[c]] for c in range(ncomp)]
+            for j in range(k, stop):
+                prev = [prev[c] + dec(mb[c]) + cm[c] for c in range(ncomp)]
+                rows[j] = prev
+                if aa.skip > W_LEAVE:
+                    raise truncated()
+        last_intra = False
+        k = stop
     if n > 1 and not last_intra:
         aa.rewind(W_LEAVE if mode == 2 else W_END, "segment")
         segments.append(r.pos)
+    if mode == 3:
+        codes = np.zeros((n, ncomp), dtype=np.int64)
+        codes[0] = rows[0]
+    else:
+        codes = np.asarray(rows, dtype=np.int64).reshape(n, ncomp)
     if info is not None:
-        info.update(intra_mode=mode, n=n, comp_nbits=comp_nbits, comp_min=list(comp_min),
-                    intra_interval=interval, intra_at=intra_at, updates=updates,
+        info.update(intra_mode=mode, n=n, comp_nbits=init[0], comp_min=init[1],
+                    intra_interval=init[2], intra_at=intra_at, updates=updates,
                     codes=codes.tolist(), segments=segments, skip=aa.skip, start=start,
                     end=r.pos)
     values = ctx.reconstruct(codes)
-    if zero_rows:
+    if mode == 3 and n > 1:
         zero = 0 if ctx.is_int else (0.0 if ncomp == 1 else (0.0,) * ncomp)
-        for k in zero_rows:
-            values[k] = zero
+        values[1:] = [zero] * (n - 1)
     return values
 
 
@@ -490,7 +520,7 @@ def _write_comp_min(w: BitWriter, cmin, ctx: PmfContext):
 
 
 def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
-    """Write the field into a fresh writer.  Returns (writer, segments, intra list).
+    """Write the field into a fresh writer.  Returns (writer, segments, intra list, layout).
     Raises EncodeError when a delta does not fit the plan's models."""
     w = BitWriter()
     n, ncomp = arr.shape
@@ -516,6 +546,7 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
     rows = arr.tolist()
     deltas = np.diff(arr, axis=0).tolist() if n > 1 else []
     segments = []
+    layout = []
     intra_list = []
     enc = SacEncoder(w)
 
@@ -570,7 +601,8 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
             last_intra = False
         elif mode == 1:
             enc.flush()
-            segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END))
+            segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END, k == n - 1))
+            layout.append(("seg", w.pos))
             update(k)
             intra(k)
             intra_list.append(k)
@@ -580,6 +612,8 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
         else:   # mode 2
             if k in plan.intra_at:
                 enc.put_bit(1)
+                layout.append(("flag1", w.pos))
+                segments.append(PmfSegment(w.pos, 0, W_LEAVE, k == n - 1))
                 update(k)
                 intra(k)
                 intra_list.append(k)
@@ -592,14 +626,16 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
                 for c, s in enumerate(symbols(k)):
                     enc.encode(s, models[bof[c]])
                 enc.flush(reset_zero_run=False)
+                layout.append(("seg2", w.pos))
                 if k == n - 1:
-                    segments.append(PmfSegment(w.pos, enc.tail_zeros, W_LEAVE))
+                    segments.append(PmfSegment(w.pos, enc.tail_zeros, W_LEAVE, True))
                 enc.clear_zero_run_after(16)        # cleared after the restart (5.5 quirk)
                 last_intra = False
     if n > 1 and not last_intra and mode != 2:
         enc.flush()
-        segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END))
-    return w, segments, intra_list
+        segments.append(PmfSegment(w.pos, enc.tail_zeros, W_END, True))
+        layout.append(("seg", w.pos))
+    return w, segments, intra_list, layout
 
 
 def _auto_plans(arr: np.ndarray, ctx: PmfContext, intra_mode):
@@ -641,6 +677,35 @@ def _auto_plans(arr: np.ndarray, ctx: PmfContext, intra_mode):
     return plans
 
 
+def _intra_schedule(n, mode, interval, intra_at, updates) -> set:
+    """The indices >= 1 coded intra (intraMode 1: every interval-th, the interval changing at
+    ArrayQPUpdates that carry one)."""
+    if mode == 2:
+        return set(intra_at or ())
+    if mode != 1:
+        return set()
+    out = set()
+    iv = int(interval)
+    for k in range(1, n):
+        if k % iv == 0:
+            out.add(k)
+            u = updates.get(k)
+            if u and "interval" in u:
+                iv = int(u["interval"])
+                if iv < 1:
+                    raise EncodeError(f"intraInterval {iv} in the update at {k} must be >= 1")
+    return out
+
+
+def _zero_trip_inside(s: PmfSegment, bits, field_end: int) -> bool:
+    need = ZMAX - s.tail_zeros
+    if need <= 0:
+        return True
+    if need > s.window - 1 or s.end + need > field_end:
+        return False
+    return bits.find(1, s.end, s.end + need) < 0
+
+
 def _fits_half(cmin, ctx):
     half = 1 << ctx.nbits
     return all(-half <= m < half for m in cmin)
@@ -679,17 +744,15 @@ def encode_predictive_mf(writer: BitWriter, codes, ctx: PmfContext, intra_mode: 
     if explicit:
         mode = intra_mode if intra_mode is not None else (1 if intra_interval else
                                                           2 if intra_at is not None else 0)
+        if mode == 1 and (intra_interval is None or int(intra_interval) < 1):
+            raise EncodeError(f"intraMode 1 needs an intraInterval >= 1, got {intra_interval}")
         if comp_nbits is None or comp_min is None:
-            # compute the defaults over the predicted values
+            # defaults over the values predicted before the first update of the models' range
             n = len(arr)
-            if mode == 1:
-                iv = intra_interval
-                pred = [k for k in range(1, n) if k % iv]
-            elif mode == 2:
-                ia = set(intra_at or ())
-                pred = [k for k in range(1, n) if k not in ia]
-            else:
-                pred = list(range(1, n))
+            ia = _intra_schedule(n, mode, intra_interval, intra_at, updates or {})
+            stop = min([k for k, u in (updates or {}).items()
+                        if "compNbBits" in u or "compMin" in u] + [n])
+            pred = [k for k in range(1, stop) if k not in ia]
             d = (arr[pred] - arr[[k - 1 for k in pred]]) if pred else np.zeros((0, ctx.ncomp))
             cnb, cmn = _params_for(np.asarray(d, dtype=np.int64), ctx)
             comp_nbits = cnb if comp_nbits is None else comp_nbits
@@ -702,21 +765,22 @@ def encode_predictive_mf(writer: BitWriter, codes, ctx: PmfContext, intra_mode: 
         plans = [p for p in _auto_plans(arr, ctx, intra_mode) if _fits_half(p.comp_min, ctx)]
     for plan in plans:
         try:
-            w, segs, intra_list = _encode_plan(arr, ctx, plan)
+            w, segs, intra_list, layout = _encode_plan(arr, ctx, plan)
         except EncodeError:
             if explicit:
                 raise
             continue
         field_end = w.pos
-        inside_bad = [s for s in segs if s.end + (ZMAX - s.tail_zeros) <= field_end
-                      and s.trips(w.bits)]
+        # a zero run that trips a look-ahead within the field's own bits: no padding helps
+        inside_bad = [s for s in segs if _zero_trip_inside(s, w.bits, field_end)]
         if inside_bad and not explicit:
             continue
         base = writer.pos
         writer.write_bits(w.bits)
-        segs = [PmfSegment(s.end + base, s.tail_zeros, s.window) for s in segs]
+        segs = [PmfSegment(s.end + base, s.tail_zeros, s.window, s.final) for s in segs]
         return PmfEncodeResult(plan.mode, plan.comp_nbits, tuple(plan.comp_min), plan.interval,
-                               intra_list, base, writer.pos, segs)
+                               intra_list, base, writer.pos, segs,
+                               [(kind, e + base) for kind, e in layout])
     return None
 
 
@@ -757,16 +821,59 @@ def decode_field(decoder, r: BitReader, node, f, pos: int) -> list:
     return decode_predictive_mf(r, ctx)
 
 
+_COORD_NODES = ("Coordinate", "Coordinate2D")
+
+
+def _field_options(opts: dict, node, fname: str):
+    per = opts.get("fields") or {}
+    for key in ((node.node_id, fname), (node.name, fname), (node.type, fname)):
+        if key[0] is not None and key in per:
+            return per[key]
+    return None
+
+
 def encode_field(encoder, w: BitWriter, node, f, values) -> bool:
     """Called by ``BifsEncoder`` for an MF field when predictive coding is on: writes
     isPredictive = 1 and the field and returns True, or writes nothing and returns False
-    (the field is then coded plainly).  Options from ``encoder.pmf_options``: ``intra_mode``.
-    The AU-level look-ahead check is :func:`lookahead_failures` on ``encoder.pmf_segments``
-    (a list this function appends to) once the AU is finished."""
+    (the field is then coded plainly).
+
+    Eligible: MFFloat/MFInt32/MFVec2f/MFVec3f/MFColor node fields with a quantisation category
+    that is on under the active QP (not normals/rotations, bifs.md 5.1).  Options, from
+    ``encoder.pmf_options`` (a dict):
+
+    * ``intra_mode``: None (choose, default), 0 or 2;
+    * ``only_if_smaller``: code predictively only when that is shorter than the plain coding;
+    * ``fields``: ``{(node_id | DEF name | node type, field name): spec}`` per field, spec =
+      False (plain), True (predictive, automatic parameters) or a dict of
+      :func:`encode_predictive_mf` keyword arguments.
+
+    * ``coord_points``: ``"try"`` (default) or ``"protect"``, see below.
+
+    QP14 quirk (5.1): a predictive ``Coordinate.point`` does not set the coordinate count of
+    the index fields.  With ``coord_points="protect"`` a Coordinate/Coordinate2D ``point``
+    whose count the QP14 state would store is coded plainly (unless its ``fields`` spec says
+    otherwise); with ``"try"`` it is coded predictively and the caller must re-encode the AU
+    with it plain if an index field then has no count (this function cannot see whether one
+    follows; a Coordinate DEF'd here and reached by USE from the IndexedFaceSet that has the
+    index fields is fine, as in vector pmf_body_2000).
+
+    Every rewind whose look-ahead leaves the field is appended to ``encoder.pmf_segments`` (AU
+    bit offsets): after finishing the AU call :func:`padding_fix` (or
+    :func:`lookahead_failures`) on it, and reset the list per AU.
+    """
     if not values or f.type not in _NCOMP:
         return False
+    opts = getattr(encoder, "pmf_options", None) or {}
+    spec = _field_options(opts, node, f.name)
+    if spec is False:
+        return False
+    s = encoder.s
+    if (spec is None and opts.get("coord_points", "try") == "protect"
+            and node.type in _COORD_NODES and f.name == "point"
+            and s.active_qp is not None and s.storing_coord and not s.coord_stored):
+        return False          # 5.1: a predictive point here would store a coordinate count of 0
     try:
-        ctx = _context_for(encoder.s, f)
+        ctx = _context_for(s, f)
     except EncodeError:
         return False
     if ctx.category in (9, 10) or (ctx.category == 14 and ctx.nbits == 0):
@@ -781,11 +888,19 @@ def encode_field(encoder, w: BitWriter, node, f, values) -> bool:
             codes = Q.quantize_array(vals, ctx.bmin, ctx.bmax, ctx.nbits)
     except (EncodeError, ValueError, TypeError):
         return False
-    opts = getattr(encoder, "pmf_options", {}) or {}
     tmp = BitWriter()
-    res = encode_predictive_mf(tmp, codes, ctx, opts.get("intra_mode"))
+    if isinstance(spec, dict):
+        res = encode_predictive_mf(tmp, codes, ctx, **spec)
+    else:
+        res = encode_predictive_mf(tmp, codes, ctx, opts.get("intra_mode"))
     if res is None:
         return False
+    if opts.get("only_if_smaller") and spec is None:
+        n = len(values)
+        per = n * ctx.ncomp * ctx.nbits
+        plain = 1 + (n + 1 + per if bitsize(n) + 5 > n + 1 else 1 + 5 + bitsize(n) + per)
+        if tmp.pos >= plain:
+            return False
     base = w.pos + 1
     w.write(1, 1)                                   # isPredictive
     w.write_bits(tmp.bits)
@@ -797,5 +912,6 @@ def encode_field(encoder, w: BitWriter, node, f, values) -> bool:
         except AttributeError:
             segs = None
     if segs is not None:
-        segs.extend(PmfSegment(s.end + base, s.tail_zeros, s.window) for s in res.segments)
+        segs.extend(PmfSegment(sg.end + base, sg.tail_zeros, sg.window, sg.final)
+                    for sg in res.segments)
     return True

@@ -180,6 +180,11 @@ def test_random_animations_round_trip(case):
     assert encode_fba(anim, opts).data == enc.data           # deterministic
     dec = decode_fba(enc.data, bap_step_table=opts.bap_step_table)
     check_bits(dec, enc.data)
+    # notes item 4: a visage-style decoder (defaults re-applied while FAP 4's intra range is
+    # 0/0) reads the same stream to the same frames
+    vis = decode_fba(enc.data, bap_step_table=opts.bap_step_table, default_ranges="visage")
+    if anim.face is not None:
+        assert vis.animation.face.equals(dec.animation.face)
     face, body = anim.face, anim.body
     if face is not None and body is not None:
         face, body = _align(face, body)

@@ -160,22 +160,39 @@ def test_note2_end_detection_only_after_stuffing(plane_start_codes):
 
 
 def test_note3_short_final_plane_is_protected():
-    enc = encode_fba(Animation(face=open_jaw([400, 400])), FbaEncoderOptions(skip=False))
-    assert enc.report["short_final_plane_protected"] == 1
-    dec = decode_fba(enc.data)
-    last = dec.planes[-1]
-    assert last.skip == 0 and last.bits["header"] == 3 + 1 + 4     # skip_frames=1, one 0000 chunk
-    # a decoder peeking from the plane start to the next byte boundary does not skip the plane
-    assert last.end_bit >= last.start_bit + (8 - last.start_bit % 8)
-    assert dec.animation.face.values[:, 2].tolist() == [400, 400]
+    # equal frames coded anyway (skip=False): tight inter ranges of one symbol, so a P plane is
+    # 4 header bits + a 2-bit segment.  Whether the final one fits before its byte boundary
+    # depends on where it starts: the encoder protects exactly those that do.
+    protected = 0
+    for n in range(30, 46):
+        enc = encode_fba(Animation(face=open_jaw([400] * n)), FbaEncoderOptions(skip=False))
+        dec = decode_fba(enc.data)
+        last = dec.planes[-1]
+        room = 8 - last.start_bit % 8
+        assert dec.animation.face.values[:, 2].tolist() == [400] * n
+        if enc.report["short_final_plane_protected"]:
+            protected += 1
+            assert last.skip == 0 and last.bits["header"] == 3 + 1 + 4   # skip_frames=1 + 0000
+            assert 6 < room
+        else:
+            assert last.bits["header"] == 4 and 6 >= room
+        # a decoder peeking from the plane start to the next byte boundary cannot skip it
+        assert last.end_bit >= last.start_bit + room
+    assert 0 < protected < 16
+
+
+def _note4_track(n=12):
+    # FAP 3 beyond its default intra range (1080 levels) and FAP 14 below its default (-600):
+    # both intra tables must be sent; FAP 4 is masked and always 0 (tight t would be 0/0)
+    t = FapTrack.empty(n, 25.0)
+    t.mask[:, [2, 3, 13]] = True
+    t.values[:, 2] = 5000 + (np.arange(n) % 2) * 40
+    t.values[:, 13] = -700
+    return t
 
 
 def test_note4_fap4_never_zero_zero_and_both_readings_agree():
-    n = 12
-    t = FapTrack.empty(n, 25.0)
-    t.mask[:, 2:4] = True
-    t.values[:, 2] = [400, 420, 440, 400] * 3           # periods of 2 repeat -> tables omitted
-    t.values[:, 2] = [400, 420] * 6
+    t = _note4_track()
     enc = encode_fba(Animation(face=t), FbaEncoderOptions(intra_period=2))
     a = decode_fba(enc.data).animation.face
     b = decode_fba(enc.data, default_ranges="visage").animation.face
@@ -204,9 +221,7 @@ def test_note4_fap4_never_zero_zero_and_both_readings_agree():
 def test_note4_visage_reading_differs_without_the_rule():
     # a stream *we* craft with FAP 4 at t = 0/0 and an omitted table: the two readings differ,
     # which is why the encoder never sends it
-    t = FapTrack.empty(4, 25.0)
-    t.mask[:, 2:4] = True
-    t.values[:, 2] = [400, 420, 400, 420]
+    t = _note4_track(4)
     import fbacodec.fba.encoder as E
     orig = E._Encoder._wanted_t
 

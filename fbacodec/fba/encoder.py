@@ -10,7 +10,7 @@ Choices (all deterministic, so equal input gives byte-identical output):
   is, 1 otherwise (type 2 costs the same bits as 1 but asks the decoder to interpolate).
 * **Intra planes** are sent for the first frame, whenever the mask changes (the mask can only
   change in an intra plane, §4.3), every ``intra_period`` output frames (counted from the last
-  intra plane), and — forced — when an inter level would not fit even the widest range (notes
+  non-forced intra plane; these periodic planes also repeat the frame rate), and — forced — when an inter level would not fit even the widest range (notes
   item 7: |level| > 1860 // scaler, e.g. a BAP wrapping from -pi to +pi).  A symbol outside the
   transmitted range is never emitted.
 * **Levels**: every value is quantised with §6.1 first, ``L = quant(v, step)``, clamped to the
@@ -20,10 +20,11 @@ Choices (all deterministic, so equal input gives byte-identical output):
   no tie-breaking difference between intra and inter).
 * **Ranges** (``ranges="tight"``): per intra period (an intra plane and the P planes up to the
   next intra plane) the tightest ``t`` numbers that hold that period's intra levels and inter
-  differences.  A table is sent in an intra plane when the decoder's current ranges differ from
-  the wanted ones for any masked parameter (the first face intra plane compares with the §6.3
-  defaults the decoder installs).  Notes item 4: FAP 4 (lower_t_midlip) never gets an intra
-  t = 0/0 (t_imax is raised to 1), so a visage-style decoder never re-applies its defaults and
+  differences.  A table is sent when the decoder's current ranges (the §6.3 defaults it installs
+  at the first face intra plane, or what earlier tables set) do not hold what the period needs,
+  or when it pays for itself: intra symbols cost log2(n) bits in their uniform model, a period's
+  inter symbols the Laplace code length of an n-symbol adaptive model (see ``_choose_tables``).
+  Notes item 4: FAP 4 (lower_t_midlip) never gets an intra t = 0/0 (t_imax is raised to 1), so a visage-style decoder never re-applies its defaults and
   both readings of §6.3/§8 keep the same ranges.
   With more than one intra period the encoder also tries one range set for the whole stream
   (level extremes over every masked frame, differences over consecutive frames with the same
@@ -50,6 +51,7 @@ Choices (all deterministic, so equal input gives byte-identical output):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -62,7 +64,8 @@ from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, PlaneHeader, encode_frame_rate, stuffing_bits,
-                     write_group_masks, write_minmax_table, write_plane_header)
+                     minmax_table_bits, write_group_masks, write_minmax_table,
+                     write_plane_header)
 
 __all__ = ["encode_fba", "FbaEncoderOptions", "FbaEncoded"]
 
@@ -313,9 +316,11 @@ class _Encoder:
         self.stats["clamps"] += sum(clamp_list[k0:k_next])
         tables = {}
         if fs is not None:
-            tables["fap"] = self._wanted_t(fs, FAP_LAYOUT, self.face_mask[k0], coded)
+            tables["fap"] = (self._wanted_t(fs, FAP_LAYOUT, self.face_mask[k0], coded),
+                             self._needs)
         if bs is not None:
-            tables["bap"] = self._wanted_t(bs, BAP_LAYOUT, self.body_mask[k0], coded)
+            tables["bap"] = (self._wanted_t(bs, BAP_LAYOUT, self.body_mask[k0], coded),
+                             self._needs)
         serial = self.face_state.intra_serial = self.face_state.intra_serial + 1
         models = {}
         for n, k in enumerate(coded):
@@ -379,6 +384,14 @@ class _Encoder:
                 dmax = dmin = [0] * n
         s = src.scaler
         out = [[0] * n for _ in range(4)]
+        # what this period needs (levels): the intra level and the inter difference extremes
+        intra_p = lev[coded[0]].tolist()
+        if len(coded) > 1:
+            dp = np.diff(lev[coded], axis=0)
+            self._needs = (intra_p, dp.max(axis=0).tolist(), dp.min(axis=0).tolist(),
+                           len(coded) - 1)
+        else:
+            self._needs = (intra_p, [0] * n, [0] * n, 0)
         for i in act:
             need = (Qm.t_for_max(imax_l[i], s), Qm.t_for_min(imin_l[i], s), Qm.t_for_max(dmax[i], s),
                     Qm.t_for_min(dmin[i], s))
@@ -397,6 +410,8 @@ class _Encoder:
 
     def _write_part(self, w, enc, src, layout, mask, k, kprev, t, models, serial, state):
         is_face = layout is FAP_LAYOUT
+        if t is not None:
+            t, needs = t
         rec = self.symbols
         act = [i for i in layout.coding_order if mask[i]]
         scaler = src.scaler
@@ -423,11 +438,11 @@ class _Encoder:
                 sign = -1 if kk % 2 else 1
                 for i in act:
                     wanted[kk][i] = sign * Qm.range_from_t(t[kk][i], scaler)
-            flags = []
-            for kk in range(4):
-                send = self.opt.ranges == "default" or any(
-                    state.ranges[kk][i] != wanted[kk][i] for i in act)
-                flags.append(send)
+            if self.opt.ranges == "default":
+                flags = [True] * 4
+            else:
+                flags = _choose_tables(state.ranges, wanted, act, needs,
+                                       minmax_table_bits(layout, mask))
             w.write(sum(8 >> kk for kk in range(4) if flags[kk]), 4)
             for kk in range(4):
                 if flags[kk]:
@@ -488,6 +503,44 @@ class _Encoder:
                     rec.append(((name, i, serial), m.n, s, False))
                 encode(s, m)
         enc.flush()
+
+
+def _adaptive_cost(n: int, count: int) -> float:
+    """Code length (bits) of ``count`` symbols in a fresh adaptive n-symbol model, up to the part
+    that does not depend on n (Laplace estimator: log2((count + n - 1)! / (n - 1)!))."""
+    return (math.lgamma(count + n) - math.lgamma(n)) / math.log(2)
+
+
+def _choose_tables(cur, wanted, act, needs, table_bits):
+    """Which of the four range tables an intra plane sends (flags for i_max, i_min, p_max, p_min).
+
+    A table must be sent when the decoder's current ranges do not hold what this period needs;
+    otherwise it is sent only when the bits it saves exceed its own size: intra symbols cost
+    log2(n) in their uniform model, the period's inter symbols the Laplace code length of an
+    adaptive model of n symbols."""
+    intra, dmax, dmin, n_inter = needs
+    flags = [False] * 4
+    for base, lo_need, hi_need in ((0, intra, intra), (2, dmin, dmax)):
+        best = None
+        for send_hi in (False, True):
+            if not send_hi and any(cur[base][i] < hi_need[i] for i in act):
+                continue
+            for send_lo in (False, True):
+                if not send_lo and any(cur[base + 1][i] > lo_need[i] for i in act):
+                    continue
+                hi = wanted[base] if send_hi else cur[base]
+                lo = wanted[base + 1] if send_lo else cur[base + 1]
+                if base == 0:
+                    cost = sum(math.log2(hi[i] - lo[i] + 1) for i in act)
+                elif n_inter:
+                    cost = sum(_adaptive_cost(hi[i] - lo[i] + 1, n_inter) for i in act)
+                else:
+                    cost = 0.0
+                cost += table_bits * (send_hi + send_lo)
+                if best is None or cost < best[0] - 1e-6:
+                    best = (cost, send_hi, send_lo)
+        flags[base], flags[base + 1] = best[1], best[2]
+    return flags
 
 
 def _exceeds(src, act, j, last) -> bool:

@@ -23,7 +23,7 @@ Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 ``REPLACE ROUTE R BY A.f TO B.g``               RouteReplace
 ``INSERT AT X.children[i] node``                NodeInsert (position i)
 ``APPEND TO X.children node``                   NodeInsert (position -1, the end)
-``INSERT X.f[i] value`` / ``APPEND TO X.f v``   IndexedValueInsert
+``INSERT X.f[i] value`` / ``APPEND X.f v``      IndexedValueInsert (into ``children`` too)
 ``INSERT ROUTE [DEF R] A.f TO B.g``, ``ROUTE``  RouteInsert
 ``DELETE X`` / ``DELETE X.f[i]``                NodeDelete / IndexedValueDelete
 ``DELETE ROUTE R``                              RouteDelete
@@ -33,7 +33,9 @@ Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 ``MULTIPLEINDREPLACE X.f [ [i] value ... ]``    MultipleIndexedReplace
 ==============================================  ==========================================
 
-Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
+Only ``REPLACE X.f BY``, ``REPLACE X BY`` and ``INSERT AT X.children[i]`` occur in GPAC's
+vectors; the spelling of the other commands is fbacodec's reading of GPAC's BT grammar (not
+checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
 PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
@@ -44,7 +46,10 @@ The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` 
 a ``"_type"`` key, lists for ``[...]``); its scene ES_Descriptor's ``BIFSConfig`` /
 ``BIFSv2Config`` becomes ``BtDocument.config``, with MP4Box's overrides applied (bifs.md §1:
 ``nodeIDbits = max(given, bitsize(max node ID), 1)``, ``routeIDbits = bitsize(max route ID)``;
-``pixelMetric`` absent means TRUE, as MP4Box assumes).
+``pixelMetric`` absent means TRUE, as MP4Box assumes).  Without a BIFSConfig block
+``BtDocument.config`` is None and the stream gets ``BifsConfig()`` with the same nodeIDbits and
+routeIDbits rules.  The stream timescale is the SLConfigDescriptor's ``timeStampResolution`` if
+given, else 1000.
 """
 
 from __future__ import annotations
@@ -274,11 +279,6 @@ def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int],
 
 # --- parser ----------------------------------------------------------------------------------
 
-_COMMAND_WORDS = {"REPLACE", "INSERT", "APPEND", "DELETE", "XDELETE", "GLOBALQP",
-                  "MULTIPLEREPLACE", "MULTIPLEINDREPLACE", "ROUTE", "DEF", "XREPLACE",
-                  "INSERTPROTO", "DELETEPROTO", "UPDATE"}
-
-
 def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
     if ndt is None or ndt == "SFWorldNode":
         return True
@@ -389,7 +389,8 @@ class _Parser:
             return self.number(what)
         if ftype in nt.NCOMP:
             n = nt.NCOMP[ftype]
-            return tuple(self.float32(f"{what}, {ftype} component {i + 1} of {n}") for i in range(n))
+            return tuple(self.float32(f"{what}, {ftype} component {i + 1} of {n}")
+                         for i in range(n))
         if ftype == "SFString":
             t = self.peek()
             if t.kind != "str":

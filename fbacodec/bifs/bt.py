@@ -1220,7 +1220,9 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
 
     ``config`` (default: the document's config, none for a bare stream) adds an
     InitialObjectDescriptor/BIFSConfig header; ``names`` (DEF name -> ID) names DEF'd nodes that
-    have no ``name`` of their own (default: the document's names, else ``N<id-1>``)."""
+    have no ``name`` of their own (default: the document's names, else ``N<id-1>``); ``iod``
+    (default: the document's) is the InitialObjectDescriptor to write around ``config``.
+    A name BT cannot carry is replaced by ``N<id-1>`` with a FormatWarning."""
     if isinstance(doc_or_stream, BtDocument):
         stream = doc_or_stream.stream
         config = config if config is not None else doc_or_stream.config

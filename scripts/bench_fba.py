@@ -20,7 +20,7 @@ at quantiser 1 over the shared files, default/naive <= 66 % on FAP files and <= 
 inter data bits within 3 % of the ideal; on xface_anger.fap decode >= 5,000 frames/s and encode
 >= 2,000 frames/s.  Each target prints PASS or FAIL.
 
-    python scripts/bench_fba.py [--quick] [--json FILE] [--repeat N]
+    python scripts/bench_fba.py [--quick] [--json FILE] [--markdown] [--repeat N]
 """
 
 from __future__ import annotations
@@ -220,12 +220,29 @@ def report(results: list[dict], quants) -> tuple[str, list[tuple[str, bool, str]
     return "\n".join(out), checks
 
 
+def markdown(results: list[dict], quants) -> str:
+    """The README's benchmark table."""
+    qs = " / ".join(str(q) for q in quants)
+    lines = [f"| file | frames | bits/frame at q {qs} | kbit/s at q {quants[0]} | "
+             f"gzip -9 / xz -9e bits/frame | default / naive | inter data vs ideal |",
+             "|---|---|---|---|---|---|---|"]
+    for r in results:
+        bpf = " / ".join(f"{r['quant'][q]['bits_per_frame']:.1f}" for q in quants)
+        ideal = f"{100 * r['inter_vs_ideal']:+.2f} %" if r["inter_symbols"] else "–"
+        lines.append(f"| {r['file']} | {r['frames']} | {bpf} | {r['quant'][quants[0]]['kbps']:.3f} "
+                     f"| {r['gzip_bits_per_frame']:.1f} / {r['xz_bits_per_frame']:.1f} "
+                     f"| {100 * r['naive_ratio']:.1f} % | {ideal} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true",
                     help="fast run: one timing run per file (speed figures are then pessimistic)")
     ap.add_argument("--repeat", type=int, default=None, help="timing runs per file (best of N)")
     ap.add_argument("--json", metavar="FILE", help="also write the measurements as JSON")
+    ap.add_argument("--markdown", action="store_true",
+                    help="also print the README's table (markdown)")
     ap.add_argument("--data", metavar="DIR", default=str(REALDATA),
                     help="directory holding fap/ and bap/ (default: ../shared/realdata)")
     args = ap.parse_args(argv)
@@ -240,6 +257,9 @@ def main(argv=None) -> int:
     results = [bench_file(p, repeat, QUANTS) for p in files]
     text, checks = report(results, QUANTS)
     print(text)
+    if args.markdown:
+        print()
+        print(markdown(results, QUANTS))
     if args.json:
         Path(args.json).write_text(json.dumps({"results": results, "targets": [
             {"target": n, "pass": ok, "detail": d} for n, ok, d in checks]}, indent=1) + "\n")

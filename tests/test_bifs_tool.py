@@ -308,7 +308,18 @@ def _good_bifs() -> bytes:
     return write_bifs_file(oti, dsi, 1000, [(0, aus[0], True)])
 
 
+def _deep_au() -> bytes:
+    from fbacodec.bifs.codec import BifsEncoder
+    from fbacodec.bifs.scene import AccessUnit, BifsConfig, Node, SceneReplace
+    node = Node("WorldInfo", {"title": "deep"})
+    for _ in range(80):                      # deeper than the decoder's limit (64)
+        node = Node("Group", {"children": [node]})
+    enc = BifsEncoder(BifsConfig(node_id_bits=3), max_depth=500)
+    return enc.encode_au(AccessUnit(0, [SceneReplace(node)]))
+
+
 BAD_STREAMS = {
+    "nesting too deep": (lambda: _bifs_file(_deep_au()), BitstreamError, "nested deeper than 64"),
     "truncated file": (lambda: _good_bifs()[:-100], BitstreamError, "truncated"),
     "truncated AU": (lambda: _bifs_file(encode_stream(synthetic_body())[2][0][:300],
                                         encode_stream(synthetic_body())[0]),

@@ -595,3 +595,33 @@ def test_full_au_automatic_round_trip(name):
         for fname, v in a.fields.items():
             if isinstance(v, list) and v and not hasattr(v[0], "fields"):
                 assert _norm(b.fields[fname]) == _norm(v), (a.type, fname)
+
+
+def test_lookahead_past_the_end_of_the_data():
+    """A field at the very end of the data: the final rewind's look-ahead reads past the end
+    (skip > 0, read as 0) and the decoder still lands exactly after the field (5.4)."""
+    ctx = PmfContext(5, 8, 2, (0.0, 0.0), (1.0, 1.0))
+    codes = [[10, 200], [12, 190], [15, 170], [11, 160]]
+    for mode, kw in ((0, {}), (2, {"intra_at": []})):
+        w = BitWriter()
+        res = encode_predictive_mf(w, codes, ctx, mode, **kw)
+        assert not lookahead_failures(w.bits, res.segments)
+        r = BitReader(w.bits)
+        info = {}
+        assert decode_predictive_mf(r, ctx, info) == ctx.reconstruct(codes)
+        assert r.pos == w.pos and info["skip"] == res.segments[-1].window
+
+
+def test_model_rescale_in_one_shared_model():
+    """8,200 texture coordinates: 16,400 symbols in the one model shared by u and v, through
+    the rescale at total 16383 (5.3)."""
+    rng = np.random.default_rng(3)
+    ctx = PmfContext(5, 12, 2, (0.0, 0.0), (1.0, 1.0))
+    codes = np.clip(2048 + np.cumsum(rng.integers(-30, 31, (8200, 2)), axis=0), 0, 4095)
+    w = BitWriter()
+    res = encode_predictive_mf(w, codes, ctx)
+    assert res.intra_mode == 0 and res.comp_nbits <= 13
+    r = BitReader(w.bits + bitarray("1" * 16))
+    info = {}
+    assert decode_predictive_mf(r, ctx, info) == ctx.reconstruct(codes)
+    assert info["codes"] == codes.tolist() and r.pos == w.pos

@@ -13,11 +13,17 @@ Layering: the arithmetic coding step and the adaptive model are those of
 
 Public API
 ----------
-``PmfContext``: the coding context of one field (category, QNbBits, ncomp, bounds or offset).
+``PmfContext(category, nbits, ncomp, bmin=(), bmax=(), int_offset=None, field_type=None,
+max_fields=2**21)``: the coding context of one field; ``context_for(state, fielddef)`` builds
+it from the codec state's active QP.
 ``decode_predictive_mf(reader, ctx, info=None) -> list``: reads a field that follows
-``isPredictive = 1``.
-``encode_predictive_mf(writer, codes, ctx, ...) -> PmfEncodeResult | None``: writes one from
-quantised codes (without the isPredictive bit).
+``isPredictive = 1`` (ints with the offset applied, or float32 values / tuples).
+``encode_predictive_mf(writer, codes, ctx, intra_mode=None, *, intra_interval, intra_at,
+comp_nbits, comp_min, updates) -> PmfEncodeResult | None``: writes one from quantised codes
+(without the isPredictive bit); None = not codable predictively, code it plainly.
+``PmfSegment`` (a decoder rewind whose look-ahead may leave the field),
+``lookahead_failures(bits, segments)``, ``padding_fix(bits, segments, used_bits)``: the AU-level
+check of 5.6 (how many FF bytes to append, or None = re-code).
 ``decode_field`` / ``encode_field``: the glue :mod:`fbacodec.bifs.codec` calls.
 """
 
@@ -36,7 +42,7 @@ from . import quant as Q
 
 __all__ = ["PmfContext", "PmfSegment", "PmfEncodeResult", "decode_predictive_mf",
            "encode_predictive_mf", "lookahead_failures", "padding_fix", "MAX_COMP_NBITS",
-           "decode_field", "encode_field"]
+           "context_for", "decode_field", "encode_field"]
 
 #: largest compNbBits the 16-bit coder supports (bifs.md 5.3)
 MAX_COMP_NBITS = 13
@@ -789,35 +795,45 @@ def encode_predictive_mf(writer: BitWriter, codes, ctx: PmfContext, intra_mode: 
 _NCOMP = {"MFFloat": 1, "MFInt32": 1, "MFVec2f": 2, "MFVec3f": 3, "MFColor": 3}
 
 
-def _context_for(state, f, pos=None, what=None, exc=EncodeError):
-    """The PmfContext of field ``f`` under the codec state's active QP, or raise."""
+def context_for(state, f, pos: int | None = None, what: str | None = None,
+                decoding: bool = False) -> PmfContext:
+    """The :class:`PmfContext` of node field ``f`` (a ``nodetables.FieldDef``) under the codec
+    state's active QP (``state._quant_info``, bifs.md 4.1/4.3/5.1).  A field that cannot be
+    predictive raises EncodeError, or with ``decoding`` a BitstreamError at ``pos``."""
+
+    def fail(msg):
+        if decoding:
+            return BitstreamError(msg, pos, what=what)
+        return EncodeError(msg)
+
     ncomp = _NCOMP.get(f.type)
     if ncomp is None:
-        raise exc(f"{f.name} ({f.type}) cannot be coded predictively", pos, what=what) \
-            if exc is not EncodeError else exc(f"{f.name} ({f.type}) cannot be coded predictively")
+        raise fail(f"{f.name} ({f.type}) cannot be coded predictively (bifs.md 5.1)")
     qi = state._quant_info(f, f.sftype)
     if qi is None:
-        msg = (f"{f.name}: predictive MF field without an active quantisation category "
-               f"(GPAC fails on it, bifs.md 5.1)")
-        raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+        raise fail(f"{f.name}: predictive MF field without an active quantisation category "
+                   f"(GPAC fails on it, bifs.md 5.1)")
     cat, nbits, bmin, bmax, offset = qi
     if cat in (13, 14):
         if f.type != "MFInt32":
-            msg = f"{f.name}: integer category {cat} on {f.type}"
-            raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+            raise fail(f"{f.name}: integer quantisation category {cat} on {f.type}")
+        if bmin is None and f.quant is not None:
+            offset = int(f.quant.min)     # QP14 count 0: the offset still applies (all -1)
         return PmfContext(cat, nbits, 1, int_offset=offset, field_type=f.type)
     if f.type == "MFInt32":
-        msg = f"{f.name}: float category {cat} on MFInt32"
-        raise exc(msg, pos, what=what) if exc is not EncodeError else exc(msg)
+        raise fail(f"{f.name}: float quantisation category {cat} on MFInt32")
     return PmfContext(cat, nbits, ncomp, bmin=tuple(bmin[:ncomp]), bmax=tuple(bmax[:ncomp]),
                       field_type=f.type)
 
 
+_context_for = context_for       # the name the codec used first
+
+
 def decode_field(decoder, r: BitReader, node, f, pos: int) -> list:
-    """Called by ``BifsDecoder`` after an isPredictive bit of 1 (at ``pos``)."""
-    ctx = _context_for(decoder.s, f, pos, r.what, BitstreamError)
-    if ctx.category == 14 and ctx.nbits == 0:
-        pass      # GPAC parses it with QNbBits 0 (the QP14 quirk of 5.1): so do we
+    """Called by ``BifsDecoder`` after an isPredictive bit of 1 (at ``pos``).  A coordIndex
+    whose QP14 count is 0 (after a predictive Coordinate.point, 5.1) is parsed with QNbBits 0,
+    as GPAC does (every value -1)."""
+    ctx = context_for(decoder.s, f, pos, r.what, decoding=True)
     return decode_predictive_mf(r, ctx)
 
 
@@ -873,7 +889,7 @@ def encode_field(encoder, w: BitWriter, node, f, values) -> bool:
             and s.active_qp is not None and s.storing_coord and not s.coord_stored):
         return False          # 5.1: a predictive point here would store a coordinate count of 0
     try:
-        ctx = _context_for(s, f)
+        ctx = context_for(s, f)
     except EncodeError:
         return False
     if ctx.category in (9, 10) or (ctx.category == 14 and ctx.nbits == 0):

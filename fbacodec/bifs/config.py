@@ -17,10 +17,8 @@ from dataclasses import replace
 
 from ..bits import BitReader, BitWriter, bitsize
 from ..errors import BitstreamError, EncodeError
-from .scene import (BifsConfig, BifsStream, GlobalQuantizer, MultipleIndexedReplace,
-                    MultipleReplace, Node, NodeInsert, NodeReplace, FieldReplace,
-                    IndexedValueInsert, IndexedValueReplace, RouteInsert, RouteReplace,
-                    SceneReplace)
+from .scene import (BifsConfig, BifsStream, MultipleIndexedReplace, MultipleReplace, Node,
+                    RouteInsert, RouteReplace, SceneReplace)
 
 __all__ = ["decode_bifs_config", "encode_bifs_config", "config_for_stream", "iter_scene_nodes"]
 
@@ -165,8 +163,6 @@ def config_for_stream(stream: BifsStream, *, use_names: bool = False, predictive
             for n in _command_nodes(cmd):
                 if n.node_id is not None:
                     max_node = max(max_node, n.node_id)
-            for attr in ("target", "out_node", "in_node"):
-                pass
             if isinstance(cmd, SceneReplace):
                 for r in cmd.routes:
                     if r.route_id is not None:

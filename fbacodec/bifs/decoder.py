@@ -1,0 +1,565 @@
+"""The BIFS command-frame decoder (bifs.md §2-§4); overview and limits in
+:mod:`fbacodec.bifs.codec`."""
+
+from __future__ import annotations
+
+from ..bits import BitReader
+from ..errors import UnsupportedError
+from . import quant as Q
+from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
+                     RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
+                     _in_ndt, _is_local, _State)
+from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
+from .scene import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
+                    IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
+                    MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
+                    ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage)
+
+__all__ = ["BifsDecoder"]
+
+# ============================================================================================
+# decoder
+
+class BifsDecoder:
+    """Decodes BIFS command frames (access units) of one stream with config ``config``."""
+
+    def __init__(self, config: BifsConfig, *, gpac_compat: bool = False,
+                 gpac_list_guard: bool = False, max_depth: int = DEFAULT_MAX_DEPTH,
+                 collect_stats: bool = False):
+        self.s = _State(config, gpac_compat, max_depth, collect_stats)
+        self.config = config
+        self.gpac_compat = gpac_compat
+        self.gpac_list_guard = gpac_list_guard
+        self._r: BitReader | None = None
+        self._nbytes = 0
+
+    @property
+    def stats(self) -> BifsStats | None:
+        return self.s.stats
+
+    @property
+    def nodes(self) -> dict[int, Node]:
+        """The DEF'd nodes known to the decoder, by node ID."""
+        return self.s.nodes
+
+    # -- entry ---------------------------------------------------------------------------------
+    def decode_au(self, data: bytes, time: int = 0) -> AccessUnit:
+        data = bytes(data)
+        self._nbytes = len(data)
+        if self.gpac_list_guard:
+            # GPAC reads 0-bits past the end of an AU; the guard makes such reads reachable
+            r = BitReader(data + bytes(_GUARD_ZEROS), what=f"BIFS AU @{time}")
+        else:
+            r = BitReader(data, what=f"BIFS AU @{time}")
+        self._r = r
+        s = self.s
+        s._begin_au()
+        au = AccessUnit(time=time)
+        try:
+            while True:
+                s._push("commands", "(command frame)", r.pos)
+                au.commands.extend(self._command(r))
+                more = r.read_bit("moreCommands")
+                s._pop(r.pos)
+                if not more:
+                    break
+        except RecursionError:
+            raise r.error("nesting too deep for the Python stack") from None
+        payload = min(r.pos, 8 * len(data))
+        s._end_au(8 * len(data), payload)
+        return au
+
+    # GPAC's gf_bs_available() == 0 (§3.6): the last byte has been fetched
+    def _gpac_exhausted(self, r: BitReader) -> bool:
+        return (r.pos + 7) // 8 >= self._nbytes
+
+    # -- basic items ---------------------------------------------------------------------------
+    def _name(self, r: BitReader) -> str:
+        out = bytearray()
+        while True:
+            b = r.read(8, "name byte")
+            if b == 0:
+                break
+            out.append(b)
+        return _decode_text(out)
+
+    def _node_ref(self, r: BitReader, what: str = "node") -> Node:
+        pos = r.pos
+        id1 = r.read(self.config.node_id_bits, f"{what} ID")
+        node = self.s.nodes.get(id1 + 1)
+        if node is None:
+            raise r.error(f"{what}: node ID {id1 + 1} is not defined", pos=pos)
+        return node
+
+    def _field_ref(self, r: BitReader, node: Node, mode: str) -> FieldDef:
+        nd = node_def(node.type)
+        fields = {"IN": nd.in_fields, "OUT": nd.out_fields, "DEF": nd.def_fields}[mode]
+        pos = r.pos
+        idx = r.read(nd.index_bits(mode), f"{mode} field index")
+        if idx >= len(fields):
+            raise r.error(f"{node.type} has no {mode} field {idx}", pos=pos,
+                          expected=f"< {len(fields)}", found=idx)
+        return fields[idx]
+
+    def _pos_type(self, r: BitReader, nbits: int) -> int:
+        pos = r.pos
+        pt = r.read(2, "position type")
+        if pt == 0:
+            return r.read(nbits, "position")
+        if pt == 2:
+            return 0
+        if pt == 3:
+            return -1
+        raise r.error("invalid position type 1", pos=pos, expected="0, 2 or 3", found=1)
+
+    # -- commands ------------------------------------------------------------------------------
+    def _command(self, r: BitReader) -> list:
+        s = self.s
+        pos = r.pos
+        ctype = r.read(2, "commandType")
+        if ctype == 3:
+            return [self._scene_replace(r)]
+        sub = r.read(2, "command subtype")
+        if ctype == 0:
+            if sub == 0:
+                target = self._node_ref(r, "NodeInsert target")
+                nd = node_def(target.type)
+                if not nd.has_field("children"):
+                    if self.gpac_list_guard:
+                        # what GPAC makes of the bogus command of fba_body AU 2 (§3.6): no
+                        # child NDT, the node decodes as NULL
+                        position = self._pos_type(r, 8)
+                        r.read_bit("isReused")
+                        return [NodeInsert(target.node_id, None, position)]
+                    raise r.error(f"NodeInsert into {target.type}, which has no children field",
+                                  pos=pos)
+                position = self._pos_type(r, 8)
+                node = self._sfnode(r, nd.field("children").ndt, 0)
+                return [NodeInsert(target.node_id, node, position)]
+            if sub == 1:
+                return self._extended(r, pos)
+            if sub == 2:
+                target = self._node_ref(r, "IndexedValueInsert target")
+                f = self._mf_field_ref(r, target, pos)
+                position = self._pos_type(r, 16)
+                value = self._element(r, target, f, 0)
+                return [IndexedValueInsert(target.node_id, f.name, value, position)]
+            route = self._route(r)
+            return [RouteInsert(route)]
+        if ctype == 1:
+            if sub == 0:
+                node = self._node_ref(r, "NodeDelete")
+                self._forget(node)
+                return [NodeDelete(node.node_id)]
+            if sub == 1:
+                raise r.error("invalid delete type 1", pos=pos)
+            if sub == 2:
+                target = self._node_ref(r, "IndexedValueDelete target")
+                f = self._mf_field_ref(r, target, pos)
+                position = self._pos_type(r, 16)
+                return [IndexedValueDelete(target.node_id, f.name, position)]
+            rid = r.read(self.config.route_id_bits, "routeID")
+            return [RouteDelete(rid + 1)]
+        # Replace
+        if sub == 0:
+            old = self._node_ref(r, "NodeReplace")
+            new = self._sfnode(r, "SFWorldNode", 0)
+            if new is not old and (new is None or new.node_id != old.node_id):
+                self.s.nodes.pop(old.node_id, None)
+            return [NodeReplace(old.node_id, new)]
+        if sub == 1:
+            target = self._node_ref(r, "FieldReplace target")
+            f = self._field_ref(r, target, "IN")
+            value = self._field(r, target, f, 0)
+            return [FieldReplace(target.node_id, f.name, value)]
+        if sub == 2:
+            target = self._node_ref(r, "IndexedValueReplace target")
+            f = self._mf_field_ref(r, target, pos)
+            position = self._pos_type(r, 16)
+            value = self._element(r, target, f, 0)
+            return [IndexedValueReplace(target.node_id, f.name, value, position)]
+        rid = r.read(self.config.route_id_bits, "routeID")
+        out_node = self._node_ref(r, "route source")
+        out_f = self._field_ref(r, out_node, "OUT")
+        in_node = self._node_ref(r, "route destination")
+        in_f = self._field_ref(r, in_node, "IN")
+        return [RouteReplace(rid + 1, out_node.node_id, out_f.name, in_node.node_id, in_f.name)]
+
+    def _forget(self, node: Node):
+        if node.node_id is not None and self.s.nodes.get(node.node_id) is node:
+            del self.s.nodes[node.node_id]
+
+    def _mf_field_ref(self, r, target, pos) -> FieldDef:
+        f = self._field_ref(r, target, "IN")
+        if not f.is_mf:
+            raise r.error(f"indexed command on {target.type}.{f.name}, which is not an MF field",
+                          pos=pos)
+        return f
+
+    def _extended(self, r: BitReader, pos: int) -> list:
+        ext = r.read(8, "extended update type")
+        if ext in (0, 1, 2):
+            raise UnsupportedError(f"PROTO commands (extended update {ext}) are not supported",
+                                   pos, what=r.what)
+        if ext == 3:
+            target = self._node_ref(r, "MultipleIndexedReplace target")
+            f = self._mf_field_ref(r, target, pos)
+            pos_bits = r.read(5, "position bits")
+            count_bits = r.read(5, "count bits")
+            cpos = r.pos
+            count = r.read(count_bits, "count")
+            self._check_count(r, count, pos_bits + self._min_elem_bits(target, f), cpos)
+            values = {}
+            for _ in range(count):
+                p = r.read(pos_bits, "position")
+                values[p] = self._element(r, target, f, 0)
+            return [MultipleIndexedReplace(target.node_id, f.name, values)]
+        if ext == 4:
+            target = self._node_ref(r, "MultipleReplace target")
+            values = self._node_fields(r, target, node_def(target.type), 0, store=False)
+            return [MultipleReplace(target.node_id, values)]
+        if ext == 5:
+            node = self._sfnode(r, "SFWorldNode", 0)
+            if node is not None and node.type == "QuantizationParameter":
+                self.s.global_qp = node
+            else:
+                self.s.global_qp = None
+            self.s.active_qp = self.s.global_qp
+            return [GlobalQuantizer(node)]
+        if ext == 6:
+            node = self._node_ref(r, "NodeDeleteEx")
+            self._forget(node)
+            return [NodeDeleteEx(node.node_id)]
+        if ext == 7:
+            raise UnsupportedError("XReplace (extended update 7) is not supported", pos,
+                                   what=r.what)
+        raise r.error(f"unknown extended update type {ext}", pos=pos, expected="0..7", found=ext)
+
+    def _scene_replace(self, r: BitReader) -> SceneReplace:
+        s = self.s
+        s.nodes.clear()
+        r.read(6, "reserved")
+        s.use_names = bool(r.read_bit("useNames"))
+        pos = r.pos
+        if r.read_bit("moreProtos"):
+            raise UnsupportedError("scenes with PROTOs are not supported by fbacodec", pos,
+                                   what=r.what)
+        root = self._sfnode(r, "SFTopNode", 0)
+        routes = []
+        if r.read_bit("hasRoutes"):
+            if r.read_bit("isList"):
+                while True:
+                    routes.append(self._route(r))
+                    if not r.read_bit("moreRoutes"):
+                        break
+            else:
+                nb = r.read(5, "route count bits")
+                cpos = r.pos
+                count = r.read(nb, "route count")
+                self._check_count(r, count, 1 + 4 * max(1, self.config.node_id_bits), cpos)
+                routes = [self._route(r) for _ in range(count)]
+        return SceneReplace(root, routes, s.use_names)
+
+    def _route(self, r: BitReader) -> Route:
+        rid = None
+        name = None
+        if r.read_bit("route isDEF"):
+            rid = r.read(self.config.route_id_bits, "routeID") + 1
+            if self.s.use_names:
+                name = self._name(r)
+        out_node = self._node_ref(r, "route source")
+        out_f = self._field_ref(r, out_node, "OUT")
+        in_node = self._node_ref(r, "route destination")
+        in_f = self._field_ref(r, in_node, "IN")
+        return Route(out_node.node_id, out_f.name, in_node.node_id, in_f.name, rid, name)
+
+    def _check_count(self, r: BitReader, count: int, min_bits: int, pos: int):
+        if min_bits <= 0:
+            if count > MAX_ZERO_WIDTH_ELEMENTS:
+                raise r.error(f"count {count} of zero-width elements exceeds the limit",
+                              pos=pos, expected=f"<= {MAX_ZERO_WIDTH_ELEMENTS}", found=count)
+        elif count * min_bits > r.remaining():
+            raise r.error(f"count {count} needs at least {count * min_bits} bits, "
+                          f"{r.remaining()} left", pos=pos)
+
+    # -- nodes ---------------------------------------------------------------------------------
+    def _sfnode(self, r: BitReader, ndt: str, depth: int) -> Node | None:
+        s = self.s
+        if depth > s.max_depth:
+            raise r.error(f"nodes nested deeper than {s.max_depth}")
+        start = r.pos
+        s._push("nodes", "(node)", start)
+        try:
+            return self._sfnode_body(r, ndt, depth, start)
+        finally:
+            if s._acc is not None:
+                s._pop(r.pos)
+
+    def _set_node_key(self, key):
+        if self.s._acc is not None:
+            self.s._acc.stack[-1][1] = key
+            self.s.stats.node_counts[key] = self.s.stats.node_counts.get(key, 0) + 1
+
+    def _sfnode_body(self, r: BitReader, ndt: str, depth: int, start: int) -> Node | None:
+        s = self.s
+        cfg = self.config
+        if r.read_bit("isReused"):
+            id1 = r.read(cfg.node_id_bits, "USE node ID")
+            if id1 == (1 << cfg.node_id_bits) - 1:
+                self._set_node_key("NULL")
+                return None
+            node = s.nodes.get(id1 + 1)
+            if node is None:
+                raise r.error(f"USE of undefined node ID {id1 + 1}", pos=start)
+            if not _in_ndt(node.type, ndt):
+                raise r.error(f"USE of {node.type} (ID {node.node_id}) where {ndt} is expected",
+                              pos=start)
+            self._set_node_key(node.type)
+            s._qp14_use(node)
+            return node
+        version = 1
+        while True:
+            bits, _ = ndt_table(ndt, version)
+            code = r.read(bits, f"{ndt} v{version} node type")
+            if code != 0:
+                break
+            version += 1
+            if version > MAX_VERSION:
+                raise r.error(f"no node type in {ndt} after escaping through version "
+                              f"{MAX_VERSION}", pos=start)
+        if version == 2 and code == 1:
+            raise UnsupportedError("PROTO instances are not supported by fbacodec", start,
+                                   what=r.what)
+        name = node_from_code(ndt, version, code)
+        if name is None:
+            raise r.error(f"unknown node code {code} in {ndt} version {version}", pos=start,
+                          found=code)
+        if not is_known_node(name):
+            raise UnsupportedError(f"node {name} ({ndt} v{version} code {code}) has no node "
+                                   f"table in fbacodec", start, what=r.what)
+        nd = node_def(name)
+        node = Node(name)
+        self._set_node_key(name)
+        if r.read_bit("isDEF"):
+            node.node_id = r.read(cfg.node_id_bits, "DEF node ID") + 1
+            if s.use_names:
+                node.name = self._name(r)
+            s.nodes[node.node_id] = node
+        reset_on_exit = not s.coord_stored
+        is_coord = name in COORD_NODES
+        if is_coord:
+            s._qp14_enter(True)
+        self._node_fields(r, node, nd, depth, store=True)
+        if s.coord_stored and reset_on_exit:
+            s._qp14_reset()
+        if is_coord:
+            s._qp14_enter(False)
+        return node
+
+    def _node_fields(self, r: BitReader, node: Node, nd: NodeDef, depth: int, *,
+                     store: bool) -> dict:
+        values = node.fields if store else {}
+        def_fields = nd.def_fields
+        compat = self.gpac_list_guard
+        if r.read_bit("isMask"):
+            for f in def_fields:
+                if r.read_bit(f"mask bit {f.name}"):
+                    values[f.name] = self._field(r, node, f, depth)
+            return values
+        w = nd.index_bits("DEF")
+        while True:
+            if compat and self._gpac_exhausted(r):
+                break
+            if r.read_bit("node list endFlag"):
+                break
+            if compat and self._gpac_exhausted(r):
+                break
+            pos = r.pos
+            idx = r.read(w, "DEF field index")
+            if idx >= len(def_fields):
+                raise r.error(f"{node.type} has no DEF field {idx}", pos=pos,
+                              expected=f"< {len(def_fields)}", found=idx)
+            f = def_fields[idx]
+            values[f.name] = self._field(r, node, f, depth)
+        return values
+
+    # -- fields --------------------------------------------------------------------------------
+    def _field(self, r: BitReader, node: Node, f: FieldDef, depth: int):
+        s = self.s
+        s._push("fields", (node.type, f.name), r.pos)
+        try:
+            if not f.is_mf:
+                return self._sf(r, node, f, f.type, depth)
+            return self._mf(r, node, f, depth)
+        finally:
+            if s._acc is not None:
+                s._pop(r.pos)
+
+    def _mf(self, r: BitReader, node: Node, f: FieldDef, depth: int):
+        s = self.s
+        cfg = self.config
+        if cfg.use_predictive_mf_field:
+            ppos = r.pos
+            if r.read_bit("isPredictive"):
+                return self._pmf(r, node, f, ppos)
+        if r.read_bit("MF reserved"):
+            return []
+        guard = self.gpac_list_guard
+        compat = self.gpac_compat
+        is_node = f.type == "MFNode"
+        saved_qp = s.active_qp
+        local = False
+        values: list = []
+        is_list = r.read_bit("MF isList")
+        if is_list:
+            count = None
+        else:
+            nb = r.read(5, "MF count bits")
+            cpos = r.pos
+            count = r.read(nb, "MF count")
+            self._check_count(r, count, self._min_elem_bits(node, f), cpos)
+        try:
+            i = 0
+            while True:
+                if count is None:
+                    if not (guard and self._gpac_exhausted(r)):
+                        end = r.read_bit("MF list endFlag")
+                    else:
+                        end = 1
+                    if end:
+                        break
+                elif i >= count:
+                    break
+                i += 1
+                if is_node:
+                    el = self._sfnode(r, f.ndt, depth + 1)
+                    if el is not None and el.type == "QuantizationParameter":
+                        s.active_qp = el
+                        local = _is_local(el)
+                    elif local and not (compat and count is not None):
+                        s.active_qp = saved_qp
+                        local = False
+                else:
+                    el = self._sf(r, node, f, f.sftype, depth)
+                values.append(el)
+        finally:
+            if is_node:
+                s.active_qp = saved_qp
+        s._qp14_set_length(len(values))
+        return values
+
+    def _element(self, r, node: Node, f: FieldDef, depth: int):
+        """One element of MF field ``f`` of ``node`` (indexed commands)."""
+        if f.type == "MFNode":
+            return self._sfnode(r, f.ndt, depth + 1)
+        return self._sf(r, node, f, f.sftype, depth)
+
+    def _min_elem_bits(self, node: Node, f: FieldDef) -> int:
+        st = f.sftype
+        if st == "SFNode":
+            return 1
+        qi = self.s._quant_info(f, st)
+        if qi is not None:
+            cat, nbits = qi[0], qi[1]
+            if cat == 9:
+                return 3 + 2 * nbits
+            if cat == 10:
+                return 2 + 3 * nbits
+            return NCOMP.get(st, 1) * nbits
+        if st in RAW_FLOAT_COMPS:
+            return RAW_FLOAT_COMPS[st] * (4 if self.s._efficient() else 32)
+        return {"SFInt32": 32, "SFBool": 1, "SFTime": 64, "SFString": 5, "SFURL": 1,
+                "SFImage": 26, "SFCommandBuffer": 5}.get(st, 1)
+
+    def _pmf(self, r: BitReader, node: Node, f: FieldDef, pos: int):
+        try:
+            from . import predictive
+        except ImportError:
+            raise UnsupportedError("predictive MF fields need fbacodec.bifs.predictive", pos,
+                                   what=r.what) from None
+        return predictive.decode_field(self, r, node, f, pos)
+
+    def _sf(self, r: BitReader, node: Node, f: FieldDef, sftype: str, depth: int):
+        if sftype == "SFNode":
+            return self._sfnode(r, f.ndt, depth + 1)
+        s = self.s
+        start = r.pos
+        qi = s._quant_info(f, sftype)
+        if qi is not None:
+            v = self._sf_quant(r, f, sftype, qi)
+            if s.stats is not None:
+                s.stats.quantised_bits += r.pos - start
+            return v
+        v = self._sf_raw(r, sftype)
+        if s.stats is not None:
+            s.stats.raw_bits += r.pos - start
+        return v
+
+    def _sf_quant(self, r: BitReader, f: FieldDef, sftype: str, qi):
+        cat, nbits, bmin, bmax, offset = qi
+        bad = _check_quant_type(cat, sftype)
+        if bad:
+            raise r.error(f"{f.name}: {bad}")
+        if cat == 14 and nbits == 0:
+            raise r.error(f"{f.name}: quantised index field with no stored coordinate count "
+                          f"(non-compliant, {_QP14_HELP})")
+        if cat in (13, 14):
+            return Q.int_value(r.read(nbits, f.name), offset)
+        if cat == 9:
+            return Q.read_normal(r, nbits, gpac_compat=self.gpac_compat)
+        if cat == 10:
+            return Q.read_rotation(r, nbits, gpac_compat=self.gpac_compat)
+        n = NCOMP[sftype]
+        vals = tuple(Q.dequantize(r.read(nbits, f.name), bmin[c], bmax[c], nbits)
+                     for c in range(n))
+        return vals[0] if sftype == "SFFloat" else vals
+
+    def _float(self, r: BitReader) -> float:
+        if self.s._efficient():
+            return Q.decode_efficient_float(r)
+        return r.read_float32("SFFloat")
+
+    def _sf_raw(self, r: BitReader, sftype: str):
+        if sftype == "SFBool":
+            return bool(r.read_bit("SFBool"))
+        if sftype == "SFInt32":
+            return r.read_signed(32, "SFInt32")
+        if sftype == "SFFloat":
+            return self._float(r)
+        if sftype in RAW_FLOAT_COMPS:
+            return tuple(self._float(r) for _ in range(RAW_FLOAT_COMPS[sftype]))
+        if sftype == "SFTime":
+            return r.read_float64("SFTime")
+        if sftype == "SFString":
+            return self._string(r)
+        if sftype == "SFURL":
+            if r.read_bit("SFURL isOD"):
+                return ODUrl(r.read(10, "OD_ID"))
+            return self._string(r)
+        if sftype == "SFImage":
+            pos = r.pos
+            w = r.read(12, "SFImage width")
+            h = r.read(12, "SFImage height")
+            nc = r.read(2, "SFImage numComponents") + 1
+            n = w * h * nc
+            if 8 * n > r.remaining():
+                raise r.error(f"SFImage of {n} bytes, {r.remaining()} bits left", pos=pos)
+            return SFImage(w, h, nc, r.read_bytes(n, "SFImage pixels"))
+        raise UnsupportedError(f"{sftype} values are not supported", r.pos, what=r.what)
+
+    def _string(self, r: BitReader) -> str:
+        pos = r.pos
+        nb = r.read(5, "SFString length bits")
+        n = r.read(nb, "SFString length")
+        if 8 * n > r.remaining():
+            raise r.error(f"SFString of {n} bytes, {r.remaining()} bits left", pos=pos)
+        return _decode_text(r.read_bytes(n, "SFString"))
+
+
+def _decode_text(b: bytes) -> str:
+    try:
+        return bytes(b).decode("utf-8")
+    except UnicodeDecodeError:
+        return bytes(b).decode("latin-1")
+
+

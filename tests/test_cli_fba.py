@@ -142,6 +142,15 @@ def test_kbps_target_reports_what_it_got(tmp_path):
     assert rep["bytes"] == out.stat().st_size
     st = json.loads(assert_ok(run("stats", out, "--json")).stdout)
     assert st["kbit_per_s"] == pytest.approx(rep["kbps"])
+    # the quantisers the stream carries are those the encoder reports having chosen
+    assert [q["fap_quant"] for q in st["quantisers"]] == [q[1] for q in rep["quantisers"]][:1]
+    res = assert_ok(run("encode", ANGER, "-o", out, "--kbps", "3", "--intra-period", "30",
+                        "--json"))
+    chosen = [(f, fq) for f, fq, _ in json.loads(res.stdout)["quantisers"]]
+    st = json.loads(assert_ok(run("stats", out, "--json")).stdout)
+    collapsed = [c for i, c in enumerate(chosen) if i == 0 or c[1] != chosen[i - 1][1]]
+    assert [(q["frame"], q["fap_quant"]) for q in st["quantisers"]] == collapsed
+    assert len(st["quantisers"]) >= 2       # different periods, different quantisers
 
 
 # --- stats ----------------------------------------------------------------------------------------

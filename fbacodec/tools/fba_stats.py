@@ -183,6 +183,16 @@ def stats_from_decoded(decoded, file_bytes: int) -> dict:
         cols = track.mask.any(axis=0)
         return [int(i) + 1 for i in cols.nonzero()[0]]
 
+    # the quantisers in force: sent in intra planes (the decoder reports them per plane)
+    quantisers = []
+    for p in planes:
+        if p.is_intra:
+            q = (int(p.frame), getattr(p, "fap_quant", None), getattr(p, "bap_quant", None))
+            if q[1:] == (None, None):
+                continue
+            if not quantisers or quantisers[-1][1:] != q[1:]:
+                quantisers.append(q)
+
     groups = []
     for part in sorted(by_group, key=_part_order):
         b = by_group[part]
@@ -211,6 +221,8 @@ def stats_from_decoded(decoded, file_bytes: int) -> dict:
                   "bits_per_plane": _summary(intra_bits)},
         "inter": {"planes": len(inter_bits), "bits": by_plane_type["inter"],
                   "bits_per_plane": _summary(inter_bits)},
+        "quantisers": [{"frame": f, "fap_quant": fq, "bap_quant": bq}
+                       for f, fq, bq in quantisers],
         "face": None if face is None else {"faps": used(face), "count": len(used(face))},
         "body": None if body is None else {"baps": used(body), "count": len(used(body))},
         "by_kind": by_kind,
@@ -257,6 +269,15 @@ def format_stats(stats: dict, name: str | None = None) -> str:
         s = stats[typ]
         kv(f"{typ} planes", f"{s['planes']} ({s['bits']} bits, {_pct(s['bits'], t).strip()}), "
                             f"mean {s['bits_per_plane']['mean']:.1f} bits/plane")
+    qs = stats.get("quantisers") or []
+    if qs:
+        def q_text(q):
+            return ", ".join(f"{n} {q[n]}" for n in ("fap_quant", "bap_quant")
+                             if q.get(n) is not None)
+        text = q_text(qs[0]) if len(qs) == 1 else "; ".join(
+            f"from frame {q['frame']}: {q_text(q)}" for q in qs[:6]) + ("; ..." if len(qs) > 6
+                                                                        else "")
+        kv("quantisers", text)
     k = stats["by_kind"]
     kv("by kind", ", ".join(f"{n} {k[n]} ({_pct(k[n], t).strip()})" for n in k))
     lines.append("")

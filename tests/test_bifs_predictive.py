@@ -625,3 +625,24 @@ def test_model_rescale_in_one_shared_model():
     info = {}
     assert decode_predictive_mf(r, ctx, info) == ctx.reconstruct(codes)
     assert info["codes"] == codes.tolist() and r.pos == w.pos
+
+
+def test_automatic_fallback_to_intra_values():
+    """Deltas spanning more than 13 bits: the encoder codes the outliers as intra values
+    (intraMode 2) and keeps compNbBits <= 13 (5.5)."""
+    rng = np.random.default_rng(11)
+    ctx = PmfContext(1, 20, 3, (-1.0,) * 3, (1.0,) * 3)
+    codes = np.clip(500000 + np.cumsum(rng.integers(-50, 51, (600, 3)), axis=0), 0, (1 << 20) - 1)
+    codes[[100, 350]] = [[1000, 1000, 1000], [1040000, 3, 777777]]     # two far jumps
+    w = BitWriter()
+    res = encode_predictive_mf(w, codes, ctx)
+    assert res.intra_mode == 2 and res.comp_nbits <= 13
+    assert {100, 101, 350, 351} <= set(res.intra_at) and len(res.intra_at) < 30
+    r = BitReader(w.bits + bitarray("1" * 16))
+    info = {}
+    assert decode_predictive_mf(r, ctx, info) == ctx.reconstruct(codes)
+    assert info["intra_at"] == res.intra_at and r.pos == w.pos
+    # forcing intraMode 0 with explicit parameters cannot carry these deltas
+    with pytest.raises(EncodeError):
+        encode_predictive_mf(BitWriter(), codes, ctx, 0, comp_nbits=None, comp_min=None,
+                             updates={})

@@ -254,8 +254,11 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
             break
         k = 8 - e % 8
         rest = r.end - e
-        stuff_ok = rest >= k and ba2int(bits[e:e + k]) == (1 << (k - 1)) - 1
-        if stuff_ok and rest >= k + 32:
+        # legal stuffing: a 0 then k-1 ones (cheap tests first: most planes are followed by a
+        # P plane header, which starts with 0 but rarely with 0 + ones to the byte boundary)
+        stuff_ok = rest >= k and not bits[e] and bits.count(1, e + 1, e + k) == k - 1
+        if stuff_ok and rest >= k + 32 and not bits.count(1, e + k, e + k + 23) \
+                and bits[e + k + 23]:
             nxt = ba2int(bits[e + k:e + k + 32])
             if nxt == END_CODE:
                 container["final_stuffing"] = k

@@ -112,8 +112,14 @@ class PlaneHeader:
 
 def read_plane_header(r, *, strict: bool = False) -> PlaneHeader:
     pos = r.pos
-    is_intra = bool(r.read_bit("is_intra"))
-    paramset = r.read(2, "fba_paramset_mask")
+    if pos + 4 <= r.end:          # fast path: is_intra and fba_paramset_mask
+        bits = r.bits
+        is_intra = bool(bits[pos])
+        paramset = (bits[pos + 1] << 1) | bits[pos + 2]
+        r.pos = pos + 3
+    else:
+        is_intra = bool(r.read_bit("is_intra"))
+        paramset = r.read(2, "fba_paramset_mask")
     if paramset == 0:
         raise r.error("fba_paramset_mask is 0 (neither FAP nor BAP data)", pos=pos + 1,
                       expected="1, 2 or 3", found=0)

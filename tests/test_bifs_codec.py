@@ -576,3 +576,12 @@ def test_random_bytes_v2_predictive_config():
             BifsDecoder(cfg).decode_au(d)
         except FbaCodecError:
             pass
+
+
+def test_delete_then_redefine_same_id():
+    st = stream([SceneReplace(Node("Group", {"children": [Node("Transform", node_id=1)]},
+                                   node_id=2))],
+                [NodeDelete(1), NodeInsert(2, Node("Shape", node_id=1))],
+                [FieldReplace(1, "geometry", Node("IndexedFaceSet"))])
+    dec, _ = roundtrip(st)
+    assert diff(st, dec, names=False, config=False) is None

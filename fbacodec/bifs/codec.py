@@ -12,18 +12,29 @@ resolve; a USE returns the *same* Node object), useNames, the global QP.  Reset 
 active QP (back to the global one) and the QP14 state (§4.5).  Decoded nodes carry in
 ``Node.fields`` exactly the fields present in the bitstream.
 
-GPAC compatibility (``gpac_compat=True``):
+GPAC compatibility:
 
-* decoder: the end-of-AU list-flag guard of §3.6 (list end flags and node-list field indices are
-  not read once the last byte has been fetched), GPAC's broken decoding of quantised normals and
-  rotations (§4.6, unsigned sign), and isLocal QPs not honoured in vector-coded MFNode fields
-  (§4.2).  Default: the intended decoding.
-* encoder: GPAC's swapped-atan2 coding of quantised normals/rotations (§4.6) and its silent
-  truncation of integers that do not fit their bit count (the QP14 quirk, §4.5).  By default the
-  encoder refuses (EncodeError) a normal/rotation GPAC's decoder would misread, and any integer
-  that does not fit.
-* ``gpac_pad=True`` (encoder) appends one zero byte to an AU whose last list-related flag/index
+* decoder ``gpac_compat=True``: GPAC's broken decoding of quantised normals and rotations (§4.6,
+  unsigned sign) and isLocal QPs not honoured in vector-coded MFNode fields (§4.2).  Default: the
+  intended decoding.
+* decoder ``gpac_list_guard=True``: the end-of-AU list-flag guard of §3.6 (list end flags and
+  node-list field indices are not read once the last byte of the AU has been fetched; reads
+  past the end give 0 bits, as in GPAC).  This reproduces GPAC's bogus extra command on
+  ``fba_body`` AU 2, but it is a separate switch because GPAC's own vectors contradict it as
+  described: ``fba_face_qp`` and ``qp_normals`` have MF list end flags at bit offsets 2-3 of their
+  last byte that GPAC reads normally (it decodes them right), so the exact trigger is not known.
+* encoder ``gpac_compat=True``: GPAC's swapped-atan2 coding of quantised normals/rotations
+  (§4.6), its silent truncation of integers that do not fit their bit count (the QP14 quirk,
+  §4.5) and its collapse of the unset node-table bounds (§4.7).  By default the encoder refuses
+  (EncodeError, with the reason and the remedy) a normal/rotation GPAC's decoder would misread
+  (``normal_policy="intended"`` writes the spec-consistent bits anyway), an integer that does
+  not fit, and an empty quantisation range.
+* encoder ``gpac_pad=True`` appends one zero byte to an AU whose last list-related flag/index
   lies at bit offset 1..7 of its last byte, so that GPAC's decoder reads it right (§3.6).
+
+QuantizationParameter nodes decoded in an MFNode field stay in the field's list (GPAC's dumper
+keeps them too); SFTime values are returned as coded (GPAC adds the AU time to
+startTime/stopTime on playback).
 
 Limits (robustness against hostile input; every violation raises a positioned
 :class:`~fbacodec.errors.BitstreamError`):
@@ -36,6 +47,10 @@ Limits (robustness against hostile input; every violation raises a positioned
 * unknown node codes, USE of undefined IDs, nodes outside the expected NDT, non-compliant QP14
   states and PROTO/XReplace/3D-mesh features (:class:`~fbacodec.errors.UnsupportedError`) are
   reported with the bit position.
+
+Predictive MF fields (§5): the decoder reads the isPredictive bit whenever the config has
+usePredictiveMFField and hands the field to :mod:`fbacodec.bifs.predictive`; the encoder's
+``predictive`` / ``pmf_fields`` options are described in :class:`BifsEncoder`.
 
 Statistics (``collect_stats=True``): :class:`BifsStats` attributes every bit of every AU to
 command overhead (``commands[name]``), node headers (``nodes[type]``: USE/code/DEF/mask bits),

@@ -237,6 +237,7 @@ class BifsEncoder:
             w.write(0, 2)
             self._node_ref(w, cmd.node, "NodeDelete")
             self.s.nodes.pop(cmd.node, None)
+            self.written.discard(cmd.node)
         elif isinstance(cmd, IndexedValueDelete):
             w.write(1, 2)
             w.write(2, 2)
@@ -324,6 +325,7 @@ class BifsEncoder:
             w.write(6, 8)
             self._node_ref(w, cmd.node, "NodeDeleteEx")
             self.s.nodes.pop(cmd.node, None)
+            self.written.discard(cmd.node)
         else:
             raise EncodeError(f"cannot encode command {cmd!r}")
 

@@ -531,3 +531,25 @@ def test_unknown_frame_rate_is_not_sent():
         warnings.simplefilter("error")
         dec = decode_fba(enc.data)
     assert dec.frame_rate == 30.0 and dec.planes[0].bits["header"] == 3 + 1 + 1 + 1
+
+
+def test_note3_decoder_keeps_an_unprotected_short_final_plane():
+    # rebuild a protected stream without the protection: our decoder checks the stuffing
+    # pattern instead of peeking, so the short final plane is not lost
+    for n in range(30, 46):
+        enc = encode_fba(Animation(face=open_jaw([400] * n)), FbaEncoderOptions(skip=False))
+        if enc.report["short_final_plane_protected"]:
+            break
+    dec = decode_fba(enc.data)
+    last = dec.planes[-1]
+    b = bitarray(endian="big")
+    b.frombytes(enc.data)
+    s = b.to01()
+    plane = s[last.start_bit:last.end_bit]
+    assert plane[:8] == "00110000"
+    bare = s[:last.start_bit] + "0010" + plane[8:]
+    k = 8 - len(bare) % 8
+    bare += "0" + "1" * (k - 1) + "00000000000000000000000110110001"
+    assert len(plane) - 4 < 8 - last.start_bit % 8           # it is short
+    out = decode_fba(bitarray(bare).tobytes())
+    assert out.animation.face.nframes == n and len(out.planes) == n

@@ -45,6 +45,14 @@ _DEFAULT_FRAME_RATE = 30.0       # §3.2 when no rate was ever sent
 
 @dataclass
 class PlaneInfo:
+    """One decoded plane.  ``bits`` splits ``end_bit - start_bit`` exactly into: ``header`` (plane
+    header with the temporal fields), ``fap_header`` / ``bap_header`` (quantiser, masks, gender,
+    coding_type, range flags and tables of an intra plane; also the 2 flush bits of an empty
+    segment), ``fap_group_1..10`` / ``bap_group_1..24`` (data bits by group: each symbol gets the
+    bits the arithmetic decoder fetched for it, a segment's flush and stuffing bits go to its last
+    symbol's group; FAP 1/2 segments and their flag bits are group 1), and ``stuffing`` (the
+    next_start_code() stuffing before a following plane start code).  Only non-zero parts appear."""
+
     index: int
     frame: int                     # output frame number of this plane
     is_intra: bool
@@ -61,6 +69,11 @@ class PlaneInfo:
 
 @dataclass
 class FbaDecoded:
+    """``animation``: one row per output frame (skipped frames hold the plane before them);
+    ``planes``: :class:`PlaneInfo` per plane; ``container_bits``: object start code, plane start
+    codes (and the stuffing before a first-plane start code), final stuffing, end code, padding —
+    so that ``sum(container_bits) + sum(plane extents) == 8 * len(data)``."""
+
     animation: Animation
     planes: list
     container_bits: dict

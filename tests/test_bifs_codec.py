@@ -585,3 +585,26 @@ def test_delete_then_redefine_same_id():
                 [FieldReplace(1, "geometry", Node("IndexedFaceSet"))])
     dec, _ = roundtrip(st)
     assert diff(st, dec, names=False, config=False) is None
+
+
+def test_qp14_count_per_ifs_and_use_of_a_coordinate():
+    """§4.5: each IndexedFaceSet outside an FDP stores its own Coordinate's count (the state is
+    reset when the node that stored it finishes); a USE of a Coordinate sets the count too."""
+    c3 = Node("Coordinate", {"point": [(0.0, 0.0, 0.0)] * 3}, node_id=1)
+    c20 = Node("Coordinate", {"point": [(0.0, 0.0, 0.0)] * 20})
+    ifs1 = Node("IndexedFaceSet", {"coord": c3, "coordIndex": [0, 1, 2, -1]})
+    ifs2 = Node("IndexedFaceSet", {"coord": c20, "coordIndex": [19, 0, 7, -1]})
+    ifs3 = Node("IndexedFaceSet", {"coord": c3, "coordIndex": [2, 1, 0, -1]})     # USE
+    root = Node("Group", {"children": [qp()] + [Node("Shape", {"geometry": g})
+                                                for g in (ifs1, ifs2, ifs3)]})
+    st = stream([SceneReplace(root)])
+    enc = BifsEncoder(config_for_stream(st), collect_stats=True)
+    data = enc.encode_au(st.access_units[0])
+    # per coordIndex field: reserved + isList + 4 x (flag + value) + end flag
+    # bits: bitsize(3) = 2, bitsize(20) = 5, bitsize(3) = 2 (USE)
+    assert enc.stats.fields[("IndexedFaceSet", "coordIndex")] == 3 * (2 + 1) + 4 * (2 + 5 + 2) \
+        + 3 * 4
+    dec = BifsDecoder(enc.config).decode_au(data)
+    got = [c.fields["geometry"].fields["coordIndex"] for c in dec.commands[0].root
+           .fields["children"][1:]]
+    assert got == [[0, 1, 2, -1], [19, 0, 7, -1], [2, 1, 0, -1]]

@@ -13,6 +13,7 @@ from fbacodec.bifs.codec import decode_stream, encode_stream
 from fbacodec.bifs.compare import diff
 from fbacodec.bifs.config import iter_scene_nodes
 from fbacodec.bifs.scene import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
+from fbacodec.errors import EncodeError
 
 SETTINGS = settings(max_examples=60, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
@@ -105,3 +106,37 @@ def test_quantised_values_are_the_quantisers_reconstruction(case):
     flags = n + 1 if n <= 6 else 0
     per = 32 if is_local else 7
     assert out[0].fields[("FIT", "FAPs")] == head + flags + n * per
+
+
+def _tame_qps(s):
+    """Random QPs of the shared strategy, made codable: nbBits 1..24, finite moderate bounds,
+    normals/rotations plain (GPAC's normal coding is not idempotent, bifs.md 4.6)."""
+    for n in iter_scene_nodes(s.access_units[0].commands[0].root):
+        if n.type != "QuantizationParameter":
+            continue
+        for k, v in list(n.fields.items()):
+            if k.endswith("NbBits"):
+                n.fields[k] = 1 + abs(int(v)) % 24
+            elif k.endswith("Min") or k.endswith("Max"):
+                if isinstance(v, tuple):
+                    n.fields[k] = tuple(max(-1e6, min(1e6, c)) for c in v)
+                else:
+                    n.fields[k] = max(-1e6, min(1e6, v))
+        n.fields["normalQuant"] = False
+
+
+@SETTINGS
+@given(streams(with_commands=False))
+def test_random_scenes_with_qps_reencode_identically(s):
+    """Quantisation is idempotent: the decoded scene re-encodes to the same bytes (GPAC mode,
+    so that out-of-range integers are truncated like GPAC does rather than refused)."""
+    _tame_qps(s)
+    try:
+        dsi, oti, out = encode_stream(s, gpac_compat=True)
+    except EncodeError as e:
+        # a quantised index field with no coordinate count stored is not codable at all
+        assert "coordinate count" in str(e) or "4.7" in str(e) or "bits" in str(e)
+        assume(False)
+    dec = decode_stream(dsi, oti, [(0, out[0])])
+    dec.config.node_id_bits = 0
+    assert encode_stream(dec, gpac_compat=True)[2] == out

@@ -460,7 +460,7 @@ class BifsDecoder:
             return 1
         qi = self.s._quant_info(f, st)
         if qi is not None:
-            cat, nbits = qi[0], qi[1]
+            cat, nbits = qi[0], max(0, qi[1])
             if cat == 9:
                 return 3 + 2 * nbits
             if cat == 10:
@@ -500,6 +500,9 @@ class BifsDecoder:
         bad = _check_quant_type(cat, sftype)
         if bad:
             raise r.error(f"{f.name}: {bad}")
+        if not 0 <= nbits <= 32:
+            raise r.error(f"{f.name}: quantisation with {nbits} bits (the active QP's nbBits "
+                          f"field is out of range)", expected="0..32", found=nbits)
         if cat == 14 and nbits == 0:
             raise r.error(f"{f.name}: quantised index field with no stored coordinate count "
                           f"(non-compliant, {_QP14_HELP})")

@@ -585,6 +585,9 @@ class BifsEncoder:
         bad = _check_quant_type(cat, sftype)
         if bad:
             raise EncodeError(f"{where}: {bad}")
+        if not 0 <= nbits <= 32:
+            raise EncodeError(f"{where}: the active QP asks for {nbits}-bit quantisation "
+                              f"(0..32 allowed)")
         if cat == 14 and nbits == 0:
             raise EncodeError(f"{where}: quantised index field but no coordinate count is "
                               f"stored ({_QP14_HELP}); put the Coordinate first")

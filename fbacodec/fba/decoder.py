@@ -95,7 +95,7 @@ class _Part:
     """Decoder state of one part (§8)."""
 
     __slots__ = ("layout", "seen", "mask", "active", "quant", "steps", "imin", "imax", "pmin",
-                 "pmax", "inter_models", "prev", "coding_type", "defaults_applied", "group_of",
+                 "pmax", "inter_plan", "runs", "prev", "coding_type", "defaults_applied", "group_of",
                  "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "visage_defaults")
 
     def __init__(self, layout):
@@ -110,7 +110,8 @@ class _Part:
         self.imax = [0] * n
         self.pmin = [0] * n
         self.pmax = [0] * n
-        self.inter_models = None
+        self.inter_plan = None
+        self.runs = []
         self.prev = [0] * n
         self.coding_type = 0
         self.defaults_applied = False
@@ -169,7 +170,10 @@ def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_st
                 if t[i] is not None:
                     dst[i] = sign * Qm.range_from_t(t[i], scaler)
     part.active = [i for i in layout.coding_order if mask[i]]
-    part.inter_models = None
+    steps = part.steps
+    part.runs = [(g, [(i, _intra_model(part.imax[i] - part.imin[i] + 1), part.imin[i], steps[i])
+                      for i in plist]) for g, plist in _group_runs(part.active, part.group_of)]
+    part.inter_plan = None
     part.seen = True
     if is_face:
         part.vis_on = mask[0]
@@ -387,49 +391,58 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
     return (mask, values, vis, exp)
 
 
+def _group_runs(active, group_of):
+    """The active parameters (coding order) cut into runs of one group: [(group, [i, ...]), ...]."""
+    runs = []
+    for i in active:
+        g = group_of[i]
+        if runs and runs[-1][0] == g:
+            runs[-1][1].append(i)
+        else:
+            runs.append((g, [i]))
+    return runs
+
+
 def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
     """One arithmetic segment with the values of the active parameters, in coding order.
 
-    Bits are attributed per symbol from the decoder's fetch count; the flush bits (and any
-    stuffing bits) go to the group of the last symbol, an empty segment's 2 bits to the part
-    header (index 0)."""
-    active = part.active
+    Bits are attributed per group (groups are contiguous in coding order) from the decoder's
+    fetch count; the flush bits (and any stuffing bits) go to the group of the last symbol, an
+    empty segment's 2 bits to the part header (index 0)."""
+    runs = part.runs
     prev = part.prev
-    steps = part.steps
-    group_of = part.group_of
     p0 = r.pos
     sac.start()
     f_last = sac.fetched
     g = 0
     decode = sac.decode
     if is_intra:
-        imin = part.imin
-        imax = part.imax
-        for i in active:
-            lo = imin[i]
-            s = decode(_intra_model(imax[i] - lo + 1))
-            prev[i] = (s + lo) * steps[i] if steps[i] else s + lo
-            g = group_of[i]
+        # (i, model, lowest level, step) per parameter
+        for g, plist in runs:
+            for i, m, lo, st in plist:
+                v = decode(m) + lo
+                prev[i] = v * st if st else v
             f = sac.fetched
             group_bits[g] += f - f_last
             f_last = f
     else:
-        models = part.inter_models
-        if models is None:
+        plan = part.inter_plan
+        if plan is None:
             pmin = part.pmin
             pmax = part.pmax
-            models = part.inter_models = {i: Model(pmax[i] - pmin[i] + 1, True) for i in active}
-        pmin = part.pmin
-        for i in active:
-            s = decode(models[i]) + pmin[i]
-            st = steps[i]
-            prev[i] += s * st if st else s
-            g = group_of[i]
+            steps = part.steps
+            plan = part.inter_plan = [
+                (g, [(i, Model(pmax[i] - pmin[i] + 1, True), pmin[i], steps[i]) for i, _m, _lo, _s
+                     in plist]) for g, plist in runs]
+        for g, plist in plan:
+            for i, m, lo, st in plist:
+                v = decode(m) + lo
+                prev[i] += v * st if st else v
             f = sac.fetched
             group_bits[g] += f - f_last
             f_last = f
     _end_segment(r, sac)
-    used = (f_last - 16) if active else 0
+    used = (f_last - 16) if runs else 0
     group_bits[g] += (r.pos - p0) - used
 
 

@@ -209,3 +209,24 @@ def test_random_animations_round_trip(case):
             else:
                 assert p.frame - last < opts.intra_period
         assert intra_frames[0] == 0
+
+
+@needs_realdata
+def test_real_file_at_a_kbps_target_with_intra_period():
+    src = _read(REALDATA / "fap" / "xface_anger.fap")
+    enc = encode_fba(Animation(face=src), FbaEncoderOptions(kbps=3.0, intra_period=25))
+    assert enc.report["kbps"] <= 3.0 and enc.report["kbps_met"]
+    quants = [q for _f, q, _b in enc.report["quantisers"]]
+    assert len(quants) == 5 and all(1 <= q <= 31 for q in quants) and len(set(quants)) > 1
+    dec = decode_fba(enc.data)
+    # every output frame at the quantiser of its plane
+    rows = []
+    for p in dec.planes:
+        rows += [p.fap_quant] * (p.skip + 1)
+    qs = np.array(rows)
+    rel = src.frame_numbers - src.frame_numbers[0]
+    steps = np.array(Qm.FAP_QP)[None, :] * qs[rel][:, None]
+    from fba_checks import _recon
+    expect = _recon(src.values, steps) * src.mask
+    assert np.array_equal(dec.animation.face.values[rel], expect)
+    assert (2 * np.abs(dec.animation.face.values[rel] - src.values) <= steps).all()

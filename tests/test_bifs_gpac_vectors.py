@@ -183,7 +183,7 @@ def test_decode_body_intended_and_gpac_list_bug():
     assert au2[0].new.fields["secondVertexIdList"] == [2, 3]
     # the end-of-AU guard of §3.6: the list end flag at bit 250 of 256 is not read, and GPAC
     # invents "INSERT AT N0.children[0] NULL" (fba_body_dec.bt)
-    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True, gpac_list_guard=True)
+    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True)
     bogus = g.access_units[2].commands[1]
     assert isinstance(bogus, NodeInsert) and (bogus.target, bogus.node, bogus.position) == \
         (1, None, 0)
@@ -292,3 +292,48 @@ def test_worked_example_body_au1():
     assert int(b[16:48], 2) == 200 and b[48] == "0"
     _, _, out = encode_stream(source("fba_body"))
     assert out[1] == aus[1][1]
+
+
+
+@pytest.mark.parametrize("name", sorted(VECTORS))
+def test_gpac_compat_decode_equals_gpac_dump(name):
+    """gpac_compat (sign bug, vector-mode local QPs, the end-of-AU list guard while no QP is
+    active) reproduces GPAC's own decode of every vector."""
+    oti, dsi, ts, aus = gpac(name)
+    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True)
+    ref = gpac_decode(name)
+    if name == "fba_face_def":        # the dump's DEF names number the nodes differently
+        ref = source(name)
+        ref.access_units[0].commands[0].use_names = True
+    assert diff(ref, g, defaults=True, names=False, config=False, rel_tol=1e-5,
+                abs_tol=1e-6) is None
+
+
+def test_list_guard_only_outside_a_qp_scope():
+    # fba_face_qp: the FIT's last MF list end flag is at bit 2146 of 2152 (offset 2 of the
+    # last byte) under the QP: GPAC reads it, and so does the guard
+    oti, dsi, ts, aus = gpac("fba_face_qp")
+    assert 8 * len(aus[0][1]) == 2152
+    g = decode_stream(dsi, oti, aus, gpac_compat=True, gpac_list_guard=True)
+    assert diff(decode_stream(dsi, oti, aus), g, config=False) is None
+    # without a QP the same situation is misread (fba_body AU 2); an appended byte cures it
+    oti, dsi, ts, aus = gpac("fba_body")
+    fixed = [(t, d + (b"\x00" if k == 2 else b""), r) for k, (t, d, r) in enumerate(aus)]
+    g = decode_stream(dsi, oti, fixed, gpac_compat=True)
+    assert len(g.access_units[2].commands) == 1
+    # gpac_pad adds exactly that byte
+    _, _, out = encode_stream(source("fba_body"), gpac_pad=True)
+    assert out == [d for _, d, _ in fixed]
+
+
+PMF = SHARED / "vectors" / "gpac-pmf"
+
+
+@pytest.mark.skipif(not (PMF / "pmf_body_2000.nhnt").exists(), reason="PMF vectors absent")
+def test_pmf_body_2000_needs_its_appended_byte_under_the_guard():
+    oti, dsi, ts, aus = read_nhnt(PMF / "pmf_body_2000")
+    ok = decode_stream(dsi, oti, aus)
+    assert diff(ok, decode_stream(dsi, oti, aus, gpac_compat=True), config=False) is None
+    cut = [(t, d[:-1], r) for t, d, r in aus]
+    assert diff(ok, decode_stream(dsi, oti, cut), config=False) is None
+    assert diff(ok, decode_stream(dsi, oti, cut, gpac_compat=True), config=False) is not None

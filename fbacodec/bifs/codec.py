@@ -15,14 +15,19 @@ active QP (back to the global one) and the QP14 state (§4.5).  Decoded nodes ca
 GPAC compatibility:
 
 * decoder ``gpac_compat=True``: GPAC's broken decoding of quantised normals and rotations (§4.6,
-  unsigned sign) and isLocal QPs not honoured in vector-coded MFNode fields (§4.2).  Default: the
-  intended decoding.
-* decoder ``gpac_list_guard=True``: the end-of-AU list-flag guard of §3.6 (list end flags and
-  node-list field indices are not read once the last byte of the AU has been fetched; reads
-  past the end give 0 bits, as in GPAC).  This reproduces GPAC's bogus extra command on
-  ``fba_body`` AU 2, but it is a separate switch because GPAC's own vectors contradict it as
-  described: ``fba_face_qp`` and ``qp_normals`` have MF list end flags at bit offsets 2-3 of their
-  last byte that GPAC reads normally (it decodes them right), so the exact trigger is not known.
+  unsigned sign), isLocal QPs not honoured in vector-coded MFNode fields (§4.2), and the
+  end-of-AU list guard of §3.6 (unless ``gpac_list_guard=False``).  Default: the intended
+  decoding.  With it, fbacodec decodes every GPAC vector exactly as GPAC's own dump.
+* the list guard (``gpac_list_guard``, default = ``gpac_compat``): MF list end flags and
+  node-list end flags / field indices are not read (taken as "end") once the last byte of the
+  AU has been fetched (next bit at offset 1..7 of the last byte), and reads past the end give
+  0 bits, as in GPAC.  **Empirical refinement of §3.6:** the guard only acts while no
+  QuantizationParameter is active.  That is the one rule consistent with all of GPAC's
+  vectors: ``fba_body`` AU 2 (no QP; GPAC invents ``INSERT AT N0.children[0] NULL``) versus
+  ``fba_face_qp`` and ``qp_normals`` (MF list end flags at offsets 2-3 of the last byte under a
+  QP, which GPAC reads normally), and the gpac-pmf note that some PMF scenes needed an appended
+  byte (``pmf_body_2000`` without its extra byte ends outside its QP's scope and would be
+  misread).
 * encoder ``gpac_compat=True``: GPAC's swapped-atan2 coding of quantised normals/rotations
   (§4.6), its silent truncation of integers that do not fit their bit count (the QP14 quirk,
   §4.5) and its collapse of the unset node-table bounds (§4.7).  By default the encoder refuses
@@ -30,7 +35,8 @@ GPAC compatibility:
   (``normal_policy="intended"`` writes the spec-consistent bits anyway), an integer that does
   not fit, and an empty quantisation range.
 * encoder ``gpac_pad=True`` appends one zero byte to an AU whose last list-related flag/index
-  lies at bit offset 1..7 of its last byte, so that GPAC's decoder reads it right (§3.6).
+  lies at bit offset 1..7 of its last byte (QP or not: harmless), so that GPAC's decoder reads
+  it right (§3.6).
 
 QuantizationParameter nodes decoded in an MFNode field stay in the field's list (GPAC's dumper
 keeps them too); SFTime values are returned as coded (GPAC adds the AU time to
@@ -103,7 +109,7 @@ def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predicti
 
 
 def decode_stream(dsi: bytes, oti: int, aus, *, timescale: int = 1000, gpac_compat: bool = False,
-                  gpac_list_guard: bool = False,
+                  gpac_list_guard: bool | None = None,
                   max_depth: int = DEFAULT_MAX_DEPTH) -> BifsStream:
     """Decode a whole stream: ``aus`` is a list of ``(time, bytes)`` (or ``(time, bytes,
     is_rap)``) in decoding order."""

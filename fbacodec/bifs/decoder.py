@@ -24,12 +24,12 @@ class BifsDecoder:
     """Decodes BIFS command frames (access units) of one stream with config ``config``."""
 
     def __init__(self, config: BifsConfig, *, gpac_compat: bool = False,
-                 gpac_list_guard: bool = False, max_depth: int = DEFAULT_MAX_DEPTH,
+                 gpac_list_guard: bool | None = None, max_depth: int = DEFAULT_MAX_DEPTH,
                  collect_stats: bool = False):
         self.s = _State(config, gpac_compat, max_depth, collect_stats)
         self.config = config
         self.gpac_compat = gpac_compat
-        self.gpac_list_guard = gpac_list_guard
+        self.gpac_list_guard = gpac_compat if gpac_list_guard is None else gpac_list_guard
         self._r: BitReader | None = None
         self._nbytes = 0
 
@@ -71,7 +71,9 @@ class BifsDecoder:
 
     # GPAC's gf_bs_available() == 0 (§3.6): the last byte has been fetched
     def _gpac_exhausted(self, r: BitReader) -> bool:
-        return (r.pos + 7) // 8 >= self._nbytes
+        # GPAC's gf_bs_available() == 0 (the last byte has been fetched) while no QP is active:
+        # the QP condition is empirical (module docstring of fbacodec.bifs.codec)
+        return (r.pos + 7) // 8 >= self._nbytes and self.s.active_qp is None
 
     # -- basic items ---------------------------------------------------------------------------
     def _name(self, r: BitReader) -> str:

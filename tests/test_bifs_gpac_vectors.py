@@ -321,9 +321,11 @@ def test_list_guard_only_outside_a_qp_scope():
     fixed = [(t, d + (b"\x00" if k == 2 else b""), r) for k, (t, d, r) in enumerate(aus)]
     g = decode_stream(dsi, oti, fixed, gpac_compat=True)
     assert len(g.access_units[2].commands) == 1
-    # gpac_pad adds exactly that byte
+    # gpac_pad adds exactly that byte, and none to fba_face_qp (whose flag is under a QP)
     _, _, out = encode_stream(source("fba_body"), gpac_pad=True)
     assert out == [d for _, d, _ in fixed]
+    _, _, out = encode_stream(source("fba_face_qp"), gpac_pad=True, gpac_compat=True)
+    assert out == [gpac("fba_face_qp")[3][0][1]]
 
 
 PMF = SHARED / "vectors" / "gpac-pmf"

@@ -175,6 +175,12 @@ class BifsEncoder:
             raise EncodeError(f"indexed command on {node.type}.{fname}, which is not MF")
         return f
 
+    def _list_read(self, w: BitWriter):
+        # a list end flag / field index GPAC's end-of-AU guard may skip (§3.6): only outside
+        # a QP scope (see fbacodec.bifs.codec)
+        if self.s.active_qp is None:
+            self._last_list_pos = w.pos
+
     def _pos_type(self, w: BitWriter, position: int, nbits: int):
         if position == 0:
             w.write(2, 2)
@@ -450,12 +456,12 @@ class BifsEncoder:
             return
         w.write(0, 1)
         for f in todo:
-            self._last_list_pos = w.pos
+            self._list_read(w)
             w.write(0, 1)
-            self._last_list_pos = w.pos
+            self._list_read(w)
             w.write(f.def_, wbits)
             self._field(w, node, f, node.fields[f.name], depth)
-        self._last_list_pos = w.pos
+        self._list_read(w)
         w.write(1, 1)
 
     # -- fields --------------------------------------------------------------------------------
@@ -488,7 +494,7 @@ class BifsEncoder:
         local = False
         if n == 0:
             w.write(1, 1)
-            self._last_list_pos = w.pos
+            self._list_read(w)
             w.write(1, 1)
             s._qp14_set_length(0)
             return
@@ -502,7 +508,7 @@ class BifsEncoder:
         try:
             for el in values:
                 if is_list:
-                    self._last_list_pos = w.pos
+                    self._list_read(w)
                     w.write(0, 1)
                 if is_node:
                     self._sfnode(w, el, f.ndt, depth + 1)
@@ -515,7 +521,7 @@ class BifsEncoder:
                 else:
                     self._sf(w, node, f, f.sftype, el, depth)
             if is_list:
-                self._last_list_pos = w.pos
+                self._list_read(w)
                 w.write(1, 1)
         finally:
             if is_node:

@@ -54,3 +54,26 @@ def test_vector_source_reencodes_byte_identical(vec):
     src = parse_frames_json((VECTORS / f"{name}.source.json").read_text())
     enc = encode_fba(src, FbaEncoderOptions(**vec["options"]))
     assert enc.data == (VECTORS / f"{name}.fba").read_bytes()
+
+
+@pytest.mark.parametrize("vec", [v for v in MANIFEST if v["options"]["ranges"] == "tight"],
+                         ids=lambda v: v["name"])
+def test_streams_do_not_rely_on_untransmitted_ranges(vec, monkeypatch):
+    # a decoder with other default ranges (FAP defaults all t = 31/1, BAP "defaults" 930/-930
+    # instead of 0/0) reads our tight streams to the same frames: every range a period uses was
+    # transmitted (fba-stream.md §6.3: "then no decoder depends on defaults")
+    import fbacodec.fba.decoder as D
+    data = (VECTORS / f"{vec['name']}.fba").read_bytes()
+    table = vec["options"]["bap_step_table"]
+    normal = decode_fba(data, bap_step_table=table)
+    monkeypatch.setattr(D.Qm, "FAP_DEFAULT_T", tuple((31, 1) for _ in range(68)))
+
+    class OtherPart(D._Part):
+        def __init__(self, layout):
+            super().__init__(layout)
+            n = layout.nparams
+            self.imax, self.imin = [930] * n, [-930] * n
+            self.pmax, self.pmin = [930] * n, [-930] * n
+    monkeypatch.setattr(D, "_Part", OtherPart)
+    other = decode_fba(data, bap_step_table=table)
+    _same(normal.animation, other.animation)

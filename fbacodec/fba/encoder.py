@@ -20,9 +20,9 @@ Choices (all deterministic, so equal input gives byte-identical output):
   no tie-breaking difference between intra and inter).
 * **Ranges** (``ranges="tight"``): per intra period (an intra plane and the P planes up to the
   next intra plane) the tightest ``t`` numbers that hold that period's intra levels and inter
-  differences.  A table is sent when the decoder's current ranges (the §6.3 defaults it installs
-  at the first face intra plane, or what earlier tables set) do not hold what the period needs,
-  or when it pays for itself: intra symbols cost log2(n) bits in their uniform model, a period's
+  differences.  A table is sent when the decoder's current ranges (what earlier tables set) do
+  not hold what the period needs, when a range the period uses was never transmitted (the §6.3
+  defaults are never relied on: decoders may differ there), or when it pays for itself: intra symbols cost log2(n) bits in their uniform model, a period's
   inter symbols the Laplace code length of an n-symbol adaptive model (see ``_choose_tables``).
   Notes item 4: FAP 4 (lower_t_midlip) never gets an intra t = 0/0 (t_imax is raised to 1), so a visage-style decoder never re-applies its defaults and
   both readings of §6.3/§8 keep the same ranges.
@@ -157,6 +157,7 @@ class _PartState:
     """Mirror of the decoder's range state for one part (what the tables must change)."""
 
     def __init__(self, n):
+        self.sent = [[False] * n for _ in range(4)]   # range came from a transmitted table
         self.ranges = None           # [imax, imin, pmax, pmin] lists of level magnitudes/signs
         self.quant = None
         self.intra_serial = 0
@@ -442,13 +443,14 @@ class _Encoder:
                 flags = [True] * 4
             else:
                 flags = _choose_tables(state.ranges, wanted, act, needs,
-                                       minmax_table_bits(layout, mask))
+                                       minmax_table_bits(layout, mask), state.sent)
             w.write(sum(8 >> kk for kk in range(4) if flags[kk]), 4)
             for kk in range(4):
                 if flags[kk]:
                     write_minmax_table(w, layout, mask, t[kk])
                     for i in act:
                         state.ranges[kk][i] = wanted[kk][i]
+                        state.sent[kk][i] = True
         rng = state.ranges
         row = src.rows[k]
         encode = enc.encode
@@ -511,22 +513,27 @@ def _adaptive_cost(n: int, count: int) -> float:
     return (math.lgamma(count + n) - math.lgamma(n)) / math.log(2)
 
 
-def _choose_tables(cur, wanted, act, needs, table_bits):
+def _choose_tables(cur, wanted, act, needs, table_bits, sent):
     """Which of the four range tables an intra plane sends (flags for i_max, i_min, p_max, p_min).
 
-    A table must be sent when the decoder's current ranges do not hold what this period needs;
-    otherwise it is sent only when the bits it saves exceed its own size: intra symbols cost
-    log2(n) in their uniform model, the period's inter symbols the Laplace code length of an
-    adaptive model of n symbols."""
+    A table must be sent when the decoder's current ranges do not hold what this period needs,
+    or when a range it would use was never transmitted (the §6.3 defaults are not relied on: other
+    decoders may have other defaults, §6.3/§17 item 4; an inter table is not needed by a period
+    without P planes).  Otherwise it is sent only when the bits it saves exceed its own size:
+    intra symbols cost log2(n) in their uniform model, the period's inter symbols the Laplace
+    code length of an adaptive model of n symbols."""
     intra, dmax, dmin, n_inter = needs
     flags = [False] * 4
     for base, lo_need, hi_need in ((0, intra, intra), (2, dmin, dmax)):
+        unused = base == 2 and n_inter == 0
         best = None
         for send_hi in (False, True):
-            if not send_hi and any(cur[base][i] < hi_need[i] for i in act):
+            if not send_hi and not unused and any(
+                    cur[base][i] < hi_need[i] or not sent[base][i] for i in act):
                 continue
             for send_lo in (False, True):
-                if not send_lo and any(cur[base + 1][i] > lo_need[i] for i in act):
+                if not send_lo and not unused and any(
+                        cur[base + 1][i] > lo_need[i] or not sent[base + 1][i] for i in act):
                     continue
                 hi = wanted[base] if send_hi else cur[base]
                 lo = wanted[base + 1] if send_lo else cur[base + 1]

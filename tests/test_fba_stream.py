@@ -553,3 +553,16 @@ def test_note3_decoder_keeps_an_unprotected_short_final_plane():
     assert len(plane) - 4 < 8 - last.start_bit % 8           # it is short
     out = decode_fba(bitarray(bare).tobytes())
     assert out.animation.face.nframes == n and len(out.planes) == n
+
+
+def test_garbage_skip_counts_are_bounded():
+    # one intra plane, then P planes that each skip 15 * 20 frames: max_frames stops it
+    head = bitarray(SPEC16_BITS[:212])                       # §16 intra plane
+    # the §16 P plane with skip_frames = 1 and chunks 15 x 20, 0 (300 frames)
+    data = head + bitarray("0011" + "1111" * 20 + "0000") + bitarray(SPEC16_BITS[216:227])
+    k = 8 - len(data) % 8
+    data.extend("0" + "1" * (k - 1) + "00000000000000000000000110110001")
+    assert decode_fba(data.tobytes()).animation.face.nframes == 302
+    with pytest.raises(BitstreamError, match="max_frames") as e:
+        decode_fba(data.tobytes(), max_frames=100)
+    assert e.value.pos == 212

@@ -125,8 +125,7 @@ class _Part:
         self.visage_defaults = False
 
 
-def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_step: str,
-                            bap_table: str):
+def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bap_table: str):
     """quant, masks, gender, coding_type, range flags and tables of an intra plane part."""
     layout = part.layout
     pos = r.pos
@@ -183,14 +182,16 @@ def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bits_st
 
 
 def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active",
-               default_ranges: str = "first_intra") -> FbaDecoded:
+               default_ranges: str = "first_intra",
+               max_frames: int = MAX_OUTPUT_FRAMES) -> FbaDecoded:
     """Decode an FBA elementary stream (see the module docstring).
 
     ``bap_step_table`` selects the BQP table (§7.3; not signalled in the stream).  ``strict``
     turns repairable oddities (wrong marker bits, non-zero trailing data) into errors.
     ``default_ranges``: when the §6.3 default FAP ranges are installed — ``"first_intra"`` (§8,
     the default) or ``"visage"`` (whenever lower_t_midlip's intra range is 0/0, as the visage
-    decoder does; notes item 4 — for interoperability checks)."""
+    decoder does; notes item 4 — for interoperability checks).  ``max_frames`` bounds the output
+    (memory) against garbage skip counts."""
     r = BitReader(data, what="FBA stream")
     total_bits = r.end
     container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
@@ -259,9 +260,8 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
             body_rows.append(None)
         repeats.append(h.skip + 1)
         frame += h.skip + 1
-        if frame > MAX_OUTPUT_FRAMES:
-            raise r.error(f"more than {MAX_OUTPUT_FRAMES} output frames (skip counts)",
-                          pos=hdr_start)
+        if frame > max_frames:
+            raise r.error(f"more than {max_frames} output frames (max_frames)", pos=hdr_start)
         info.end_bit = r.pos
         info.bits = pbits
         planes.append(info)
@@ -331,7 +331,7 @@ def _end_segment(r, sac) -> None:
 def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int):
     group_bits = [0] * 11
     if is_intra:
-        pbits["fap_header"] = _read_part_intra_header(r, part, True, strict, "fap", "active")
+        pbits["fap_header"] = _read_part_intra_header(r, part, True, strict, "active")
     elif not part.seen:
         raise r.error("P plane with FAP data before any intra plane with FAP data", pos=hdr_pos)
     empty = 0
@@ -452,7 +452,7 @@ def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
                  bap_table: str):
     group_bits = [0] * 25
     if is_intra:
-        pbits["bap_header"] = _read_part_intra_header(r, part, False, strict, "bap", bap_table)
+        pbits["bap_header"] = _read_part_intra_header(r, part, False, strict, bap_table)
     elif not part.seen:
         raise r.error("P plane with BAP data before any intra plane with BAP data", pos=hdr_pos)
     _low_segment(r, sac, part, is_intra, group_bits)

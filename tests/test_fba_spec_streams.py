@@ -6,7 +6,7 @@ from __future__ import annotations
 from fbacodec.bits import BitWriter
 from fbacodec.entropy.sac import Model, SacEncoder
 from fbacodec.fba import decode_fba, encode_fba, FbaEncoderOptions
-from fbacodec.animation import Animation, BapTrack, FapTrack
+from fbacodec.animation import Animation
 
 from fba_checks import check_bits
 

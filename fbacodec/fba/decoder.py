@@ -26,7 +26,7 @@ from bitarray.util import ba2int
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
 from ..entropy.sac import Model, SacDecoder
-from ..errors import BitstreamError, EndOfStreamError, FormatWarning, UnsupportedError
+from ..errors import EndOfStreamError, FormatWarning, UnsupportedError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,

@@ -52,7 +52,7 @@ Choices (all deterministic, so equal input gives byte-identical output):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -159,7 +159,6 @@ class _PartState:
     def __init__(self, n):
         self.sent = [[False] * n for _ in range(4)]   # range came from a transmitted table
         self.ranges = None           # [imax, imin, pmax, pmin] lists of level magnitudes/signs
-        self.quant = None
         self.intra_serial = 0
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 
-from ..errors import BitstreamError, FormatWarning
+from ..errors import FormatWarning
 from ..tables import NUM_BAPS, NUM_FAPS
 
 __all__ = [

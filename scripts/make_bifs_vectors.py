@@ -55,7 +55,69 @@ def _body_with_commands():
 
 
 def _pmf_face():
-    return synthetic_face(64, quantised=True, pmf_layout=True, with_tables=False, texture_bits=10)
+    return synthetic_face(64, quantised=True, pmf_layout=True, with_tables=False, position_bits=11,
+                          texture_bits=10)
+
+
+def _pmf_face_ids():
+    """The predictive face with every predictable field's node DEF'd, so that explicit
+    per-field parameters (``pmf_fields``, keyed by node ID) can address them."""
+    s = _pmf_face()
+    nodes, seen = [], set()
+
+    def walk(n):
+        if id(n) in seen:
+            return
+        seen.add(id(n))
+        nodes.append(n)
+        for v in n.fields.values():
+            for x in (v if isinstance(v, list) else [v]):
+                if hasattr(x, "fields"):
+                    walk(x)
+    # only under the QP (faceSceneGraph): FDP.textureCoord is not quantised, hence not predictable
+    fdp = s.access_units[0].commands[0].root.fields["children"][0].fields["fdp"]
+    for n in fdp.fields["faceSceneGraph"]:
+        walk(n)
+    next_id = max(n.node_id or 0 for n in _all_nodes(s)) + 1
+    for n in nodes:
+        if n.node_id is None and (n.type == "TextureCoordinate" or
+                                  (n.type == "IndexedFaceSet" and "coordIndex" in n.fields)):
+            n.node_id, n.name = next_id, f"PMF{next_id}"
+            next_id += 1
+    s.config.node_id_bits = max(1, (next_id - 1).bit_length())
+    return s
+
+
+def _pmf_fields(stream, params: dict) -> list:
+    """[[node_id, field, params], ...] for every predictable field of the DEF'd nodes."""
+    out = []
+    for n in _all_nodes(stream):
+        if n.node_id is None:
+            continue
+        if n.type in ("Coordinate", "TextureCoordinate") and n.fields.get("point"):
+            out.append([n.node_id, "point", params])
+        elif n.type == "IndexedFaceSet" and n.fields.get("coordIndex"):
+            out.append([n.node_id, "coordIndex", params])
+    return sorted(out, key=lambda e: (e[0], e[1]))
+
+
+def _all_nodes(stream):
+    seen, out = set(), []
+
+    def walk(n):
+        if id(n) in seen:
+            return
+        seen.add(id(n))
+        out.append(n)
+        for v in n.fields.values():
+            for x in (v if isinstance(v, list) else [v]):
+                if hasattr(x, "fields"):
+                    walk(x)
+    for au in stream.access_units:
+        for c in au.commands:
+            if getattr(c, "root", None) is not None:
+                walk(c.root)
+    return out
 
 
 #: name -> (description, scene factory, source file stem, source kind, encode options); vectors
@@ -80,12 +142,13 @@ VECTORS = {
                  "choice of intraMode and parameters (bifs.md 5.5)", _pmf_face, "pmf_face",
                  "json", {"predictive": True}),
     "pmf_intra0": ("predictive MF fields forced to intraMode 0", _pmf_face, "pmf_face", "json",
-                   {"predictive": True, "pmf_options": {"intra_mode": 0}}),
-    "pmf_intra1": ("predictive MF fields forced to intraMode 1 (intraInterval 16)", _pmf_face,
-                   "pmf_face", "json", {"predictive": True,
-                            "pmf_options": {"intra_mode": 1, "intra_interval": 16}}),
+                   {"predictive": True, "pmf_intra_mode": 0}),
+    "pmf_intra1": ("predictive MF fields in intraMode 1 (intraInterval 16), explicit per-field "
+                   "parameters (the predictable nodes DEF'd)", _pmf_face_ids, "pmf_face_ids",
+                   "json", {"predictive": True,
+                            "pmf_fields": {"intra_mode": 1, "intra_interval": 16}}),
     "pmf_intra2": ("predictive MF fields forced to intraMode 2", _pmf_face, "pmf_face", "json",
-                   {"predictive": True, "pmf_options": {"intra_mode": 2}}),
+                   {"predictive": True, "pmf_intra_mode": 2}),
 }
 
 
@@ -105,6 +168,9 @@ def build(name: str) -> dict[str, bytes] | str:
         src_name, src = f"{stem}.source.json", _json_text(scene_to_json(stream))
     # encode from the source text, exactly as the test (and a user) will
     s2, cfg, _ = parse_scene(src.encode("utf-8"), "bt" if kind == "bt" else "scene", src_name)
+    opts = dict(opts)
+    if isinstance(opts.get("pmf_fields"), dict):      # parameters for every predictable field
+        opts["pmf_fields"] = _pmf_fields(s2, opts["pmf_fields"])
     try:
         oti, dsi, timescale, aus = encode_scene(s2, cfg, **opts)
     except Exception as e:           # e.g. an encoder option the codec does not offer yet
@@ -115,13 +181,19 @@ def build(name: str) -> dict[str, bytes] | str:
         # the vector must show what it claims: predictive fields, in the requested intraMode
         pmf = bifs_stats(dsi, oti, aus, compare_plain=False).get("predictive") or {}
         modes = {m for v in pmf.get("fields", {}).values() for m in v["intra_modes"]}
-        want = (opts.get("pmf_options") or {}).get("intra_mode")
+        want = opts.get("pmf_intra_mode")
+        if opts.get("pmf_fields"):
+            want = opts["pmf_fields"][0][2].get("intra_mode")
         if not modes:
             return "the encoder coded no field predictively"
         if want is not None and str(want) not in modes:
             return f"the encoder used intraMode(s) {sorted(modes)}, not {want}"
+    build.options[name] = opts
     return {src_name: src.encode("utf-8"), f"{name}.bifs": data,
             f"{name}.decoded.json": _json_text(scene_to_json(decoded)).encode("utf-8")}
+
+
+build.options = {}       # name -> the encode options as used (pmf_fields expanded)
 
 
 def main(argv=None) -> int:
@@ -144,7 +216,7 @@ def main(argv=None) -> int:
         entry = {"description": VECTORS[name][0],
                  "source": next(k for k in files if ".source." in k),
                  "bifs": f"{name}.bifs", "decoded": f"{name}.decoded.json",
-                 "encode_options": VECTORS[name][4], "bytes": len(bifs),
+                 "encode_options": build.options[name], "bytes": len(bifs),
                  "sha256": hashlib.sha256(bifs).hexdigest()}
         if args.check:
             for fname, data in files.items():

@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(not NAMES, reason="testvectors/bifs/manifest.jso
 def test_manifest_covers_the_required_kinds():
     # face, body, quantised, predictive MF fields (issue 3, "What it must show")
     for name in ("face_small", "face_quantised", "body", "body_names", "pmf_auto", "pmf_intra0",
-                 "pmf_intra2"):
+                 "pmf_intra1", "pmf_intra2"):
         assert name in MANIFEST, name
     for name in NAMES:
         e = MANIFEST[name]
@@ -66,12 +66,16 @@ def test_predictive_vectors_are_predictive(name):
     p = st["predictive"]
     assert {"Coordinate.point", "TextureCoordinate.point", "IndexedFaceSet.coordIndex"} <= \
         set(p["fields"])
-    want = (e["encode_options"].get("pmf_options") or {}).get("intra_mode")
+    opts = e["encode_options"]
+    want = opts.get("pmf_intra_mode")
+    if opts.get("pmf_fields"):
+        want = opts["pmf_fields"][0][2]["intra_mode"]
+        assert all(p[2]["intra_mode"] == want for p in opts["pmf_fields"])
     modes = {m for v in p["fields"].values() for m in v["intra_modes"]}
     if want is not None:
         assert str(want) in modes
-    if name == "pmf_intra2":
-        assert modes == {"2"}
+    if name in ("pmf_intra1", "pmf_intra2"):
+        assert modes == {str(want)}
     # the re-encoding without predictive coding decodes to the same scene it measured
     assert p["plain_stream_bits"] > 0
 

@@ -201,47 +201,32 @@ def _with_config(stream: BifsStream, config: BifsConfig | None) -> BifsStream:
 
 def encode_scene(stream: BifsStream, config: BifsConfig | None = None, *, use_names: bool = False,
                  predictive: bool = False, gpac_compat: bool = False, gpac_pad: bool = False,
-                 pmf_options: dict | None = None):
+                 pmf_intra_mode: int | None = None, pmf_fields=None):
     """Encode a scene: ``(oti, dsi, timescale, [(time, au_bytes, is_rap), ...])``.
 
     ``config`` (e.g. a BT file's BIFSConfig) is the base of MP4Box's config choices
     (``config_for_stream``); ``use_names`` transmits DEF names (MP4Box ``-def``);
     ``predictive`` turns on usePredictiveMFField (BIFSv2Config) and codes the eligible MF fields
-    predictively; ``pmf_options`` (with ``predictive``) are the predictive encoder's options
-    (``BifsEncoder.pmf_options``, e.g. ``{"intra_mode": 2}``); ``gpac_compat`` reproduces GPAC's
-    encoder quirks (bifs.md §4.5-4.6); ``gpac_pad`` appends a zero byte where GPAC's decoder
-    would misread the AU end (§3.6)."""
+    predictively (``pmf_intra_mode`` forces an intraMode; ``pmf_fields`` codes exactly the given
+    fields with the given parameters: ``{(node_id, field): encode_predictive_mf kwargs}`` or the
+    JSON form ``[[node_id, field, kwargs], ...]``); ``gpac_compat`` reproduces GPAC's encoder
+    quirks (bifs.md §4.5-4.6); ``gpac_pad`` appends a zero byte where GPAC's decoder would
+    misread the AU end (§3.6)."""
     s = _with_config(stream, config)
-    if pmf_options:
-        if not predictive:
-            raise ValueError("pmf_options need predictive=True")
-        dsi, oti, aus = _encode_with_pmf_options(s, use_names, gpac_compat, gpac_pad,
-                                                 dict(pmf_options))
-    else:
-        dsi, oti, aus = encode_stream(s, use_names=True if use_names else None,
-                                      predictive=predictive, gpac_compat=gpac_compat,
-                                      gpac_pad=gpac_pad)
+    if isinstance(pmf_fields, list):
+        pmf_fields = {(int(i), str(f)): dict(p) for i, f, p in pmf_fields}
+    opts = {}
+    if pmf_fields is not None:
+        opts["pmf_fields"] = pmf_fields
+    if pmf_intra_mode is not None:
+        opts["pmf_intra_mode"] = pmf_intra_mode
+    if opts and not predictive:
+        raise ValueError("pmf_intra_mode / pmf_fields need predictive=True")
+    dsi, oti, aus = encode_stream(s, use_names=True if use_names else None,
+                                  predictive=predictive, gpac_compat=gpac_compat,
+                                  gpac_pad=gpac_pad, **opts)
     items = [(au.time, data, au.is_rap) for au, data in zip(s.access_units, aus)]
     return oti, dsi, s.timescale, items
-
-
-def _encode_with_pmf_options(s: BifsStream, use_names: bool, gpac_compat: bool, gpac_pad: bool,
-                             pmf_options: dict):
-    # encode_stream with the encoder's pmf_options set (encode_stream has no such parameter)
-    from ..bifs.codec import BifsEncoder
-    from ..bifs.config import config_for_stream, encode_bifs_config
-    from ..bifs.scene import AccessUnit, SceneReplace
-    cfg = config_for_stream(s, use_names=use_names, predictive=True)
-    enc = BifsEncoder(cfg, gpac_compat=gpac_compat, gpac_pad=gpac_pad, predictive=True)
-    enc.pmf_options = pmf_options
-    aus = []
-    for au in s.access_units:
-        if use_names:
-            au = AccessUnit(au.time, [SceneReplace(c.root, c.routes, True)
-                                      if isinstance(c, SceneReplace) else c
-                                      for c in au.commands], au.is_rap)
-        aus.append(enc.encode_au(au))
-    return encode_bifs_config(cfg), cfg.version, aus
 
 
 def _output_kind(path: str, fmt: str | None = None) -> str:

@@ -17,8 +17,8 @@ from fbacodec.bits import BitWriter
 from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, FbaCodecError, ParseError
 from fbacodec.models import synthetic_body, synthetic_face
 from fbacodec.tools import bifs_tool as bt_tool
-from fbacodec.tools.bifs_stats import (DEFORMATION_NODES, bifs_stats, check_groups,
-                                       format_bifs_stats, stats_from_collector)
+from fbacodec.tools.bifs_stats import (DEFORMATION_NODES, check_groups, format_bifs_stats,
+                                       stats_from_collector)
 from fbacodec.tools.bifs_tool import (SceneFileError, cli_decode, cli_encode, cli_stats,
                                       load_scene, save_scene, scene_stats)
 

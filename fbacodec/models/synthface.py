@@ -270,7 +270,7 @@ class _Ids:
         return n
 
 
-def _parts(seed: int):
+def _parts():
     """Positions of the head parts (head coordinates, metres)."""
     mouth = _head_surface(_uv_dir(0.0, -0.475))[0]
     eyes = {}
@@ -285,7 +285,7 @@ def _parts(seed: int):
 
 def feature_points() -> dict[str, np.ndarray]:
     """The neutral positions (head coordinates) of the 84 MPEG-4 feature points, in standard order."""
-    mouth, eyes, tongue_centre, spine, _ = _parts(0)
+    mouth, eyes, tongue_centre, spine, _ = _parts()
     out = {}
     for name, kind, args in _FP_SPEC:
         if kind == "uv":
@@ -306,7 +306,7 @@ def feature_points() -> dict[str, np.ndarray]:
     return out
 
 
-def _fp_uv(name: str, p: np.ndarray) -> np.ndarray:
+def _fp_uv(p: np.ndarray) -> np.ndarray:
     return _sphere_uv(_normalise(p / HEAD_AXES))[0]
 
 
@@ -343,7 +343,7 @@ def _fap_region(fap: int, group: int) -> tuple[str, float]:
     return "FACE", 0.018                        # lips, eyebrows
 
 
-def _face_def_mesh(fap_row, shape: str, points: np.ndarray, centre: np.ndarray,
+def _face_def_mesh(fap_row, points: np.ndarray, centre: np.ndarray,
                    radius: float, use: Node) -> Node | None:
     fap = fap_row.fap
     idx, w = _weights(points, centre, radius)
@@ -419,7 +419,7 @@ def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantis
     if not 1 <= position_bits <= 31 or not 1 <= texture_bits <= 31:
         raise ValueError("quantiser bit counts must be in 1 .. 31")
     rng = np.random.default_rng(seed)
-    mouth, eyes, tongue_centre, spine, jaw_hinge = _parts(seed)
+    _, eyes, tongue_centre, spine, jaw_hinge = _parts()
     ids = _Ids()
 
     # --- geometry (computed first: the QP bounds and the tables need it) ---
@@ -435,7 +435,7 @@ def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantis
     tongue_pts = _f32(tongue_centre + tongue_dirs * TONGUE_AXES).astype(np.float64)
     fps = feature_points()
     fp_arr = _f32(np.array([fps[k] for k in FEATURE_POINTS])).astype(np.float64)
-    fp_uv = _f32(np.round(np.array([_fp_uv(k, fps[k]) for k in FEATURE_POINTS]), 5))
+    fp_uv = _f32(np.round(np.array([_fp_uv(fps[k]) for k in FEATURE_POINTS]), 5))
 
     eye_centres = {s: _f32(eyes[s]).astype(np.float64) for s in (1, -1)}
     spine32 = tuple(_f32(spine).astype(float).tolist())
@@ -515,7 +515,7 @@ def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantis
                 shape_name, radius = _fap_region(k, row.group)
                 shape, pts = shapes[shape_name]
                 centre = fps[_FAP_FP[k]]
-                fields["faceDefMesh"] = [_face_def_mesh(row, shape_name, pts, centre, radius, shape)]
+                fields["faceDefMesh"] = [_face_def_mesh(row, pts, centre, radius, shape)]
             tables.append(Node("FaceDefTables", fields))
 
     fdp = Node("FDP", {"featurePointsCoord": Node("Coordinate", {"point": _vec_list(fp_arr)}),

@@ -566,3 +566,45 @@ def test_garbage_skip_counts_are_bounded():
     with pytest.raises(BitstreamError, match="max_frames") as e:
         decode_fba(data.tobytes(), max_frames=100)
     assert e.value.pos == 212
+
+
+def _peek_codes(data, planes):
+    """Plane ends (all but the last) after which a peeking decoder (§2.2: skip to the next byte
+    boundary, 8 bits when aligned, read 32 bits, no stuffing check) sees an end / plane code."""
+    bits = bitarray(endian="big")
+    bits.frombytes(data)
+    out = []
+    for p in planes[:-1]:
+        b = p.end_bit + 8 - p.end_bit % 8
+        if p.bits.get("stuffing"):
+            continue                         # a real plane start code follows
+        code = int(bits[b:b + 32].to01(), 2) if b + 32 <= len(bits) else None
+        if code in (0x000001B1, 0x000001BB, 0x00000103):
+            out.append(p.index)
+    return out
+
+
+@pytest.mark.skipif(not (REALDATA / "fap" / "vreng_eyes_v20.fap").exists(),
+                    reason="real data not found")
+def test_note2_encoder_inserts_a_plane_start_code_before_a_start_code_look_alike(monkeypatch):
+    # vreng eyes at fap_quant 13 with intra period 3: one plane boundary has 0x000001Bx at the
+    # next byte boundary inside the following plane
+    from fbacodec.formats.fapfile import read_fap
+    import fbacodec.fba.encoder as E
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        src = read_fap(REALDATA / "fap" / "vreng_eyes_v20.fap")
+    opt = FbaEncoderOptions(fap_quant=13, intra_period=3)
+    enc = encode_fba(Animation(face=src), opt)
+    assert enc.report["start_codes_inserted"] == 1
+    dec = decode_fba(enc.data)
+    assert _peek_codes(enc.data, dec.planes) == []
+    assert dec.container_bits["plane_start_codes"] == 32
+    check_track(src, dec.animation.face, fap_steps(13))
+    # the same stream without the protection has the look-alike
+    monkeypatch.setattr(E, "_CODES_AFTER_A_PLANE", ())
+    bare = encode_fba(Animation(face=src), opt)
+    assert len(bare.data) < len(enc.data)
+    bdec = decode_fba(bare.data)
+    assert len(_peek_codes(bare.data, bdec.planes)) >= 1   # (2 here: the insertion also
+    # shifts the alignment of everything after it)

@@ -40,6 +40,9 @@ Choices (all deterministic, so equal input gives byte-identical output):
   frame numbers start at 0 (the first source frame).
 * **Short final plane** (notes item 3): a final plane shorter than the bits left in its byte is
   sent with ``skip_frames = 1`` and one ``0000`` chunk.
+* **Start-code look-alikes** (notes item 2): where the byte boundary after a plane happens to
+  hold 0x000001B1 / 0x000001BB inside the next plane, that plane gets a plane start code
+  (``report["start_codes_inserted"]``; see ``_assemble``).
 * **Face and body** in one stream need the same frame numbers; if they differ, the union of the
   frame numbers is coded and each track holds its previous frame (its first frame before it
   starts) where it has none.  Frame rates must agree.
@@ -55,6 +58,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitWriter
@@ -63,9 +67,9 @@ from ..errors import EncodeError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
-                     FBA_OBJECT_START_CODE, PlaneHeader, encode_frame_rate, stuffing_bits,
-                     minmax_table_bits, write_group_masks, write_minmax_table,
-                     write_plane_header)
+                     FBA_OBJECT_START_CODE, LEGACY_PLANE_START_CODE, PlaneHeader,
+                     encode_frame_rate, minmax_table_bits, stuffing_bits, write_group_masks,
+                     write_minmax_table, write_plane_header)
 
 __all__ = ["encode_fba", "FbaEncoderOptions", "FbaEncoded"]
 
@@ -230,7 +234,8 @@ class _Encoder:
         self._cache = {}
         self.symbols = [] if opt.record_symbols else None
         self.stats = {"clamps": 0, "forced_intra": 0, "intra_planes": 0, "planes": 0,
-                      "skipped_frames": 0, "short_final_plane_protected": 0}
+                      "skipped_frames": 0, "short_final_plane_protected": 0,
+                      "start_codes_inserted": 0}
         self.periods = []
         # frames whose coded content equals the previous frame's (at a given quantiser)
         self.face_state = _PartState(NUM_FAPS)
@@ -306,7 +311,8 @@ class _Encoder:
         return coded, j, forced
 
     # -- writing ----------------------------------------------------------------------------
-    def write_period(self, w, coded, k_next, fq, bq, periodic, first):
+    def write_period(self, out, coded, k_next, fq, bq, periodic, first):
+        """Code one intra period: append a :class:`_Plane` per coded frame to ``out``."""
         fs, bs, same, clamp_list = self.sources(fq, bq)
         opt = self.opt
         rel = self.rel
@@ -343,26 +349,9 @@ class _Encoder:
                                  coded[n - 1] if n else None, tables.get("bap"), models, serial,
                                  self.body_state)
             h = PlaneHeader(is_intra, self.paramset, skip=skip)
-            if is_intra:
-                if first or periodic or opt.ranges == "default":
-                    h.frame_rate = self.rate_fields
-                if opt.plane_start_codes:
-                    v, nb = stuffing_bits(w.pos)
-                    w.write(v, nb)
-                    w.write(FBA_OBJECT_PLANE_START_CODE, 32)
-            final = k_next >= self.F and n == len(coded) - 1
-            hw = BitWriter()
-            write_plane_header(hw, h)
-            if final and skip == 0:
-                length = len(hw) + len(data)
-                if length < 8 - w.pos % 8:
-                    # notes item 3: protect decoders that peek past a short final plane
-                    h.skip_chunks = 1
-                    hw = BitWriter()
-                    write_plane_header(hw, h)
-                    self.stats["short_final_plane_protected"] += 1
-            w.write_bits(hw.bits)
-            w.write_bits(data.bits)
+            if is_intra and (first or periodic or opt.ranges == "default"):
+                h.frame_rate = self.rate_fields
+            out.append(_Plane(h, data.bits, is_intra and opt.plane_start_codes))
             first = False
 
     def _wanted_t(self, src, layout, mask, coded):
@@ -506,6 +495,77 @@ class _Encoder:
         enc.flush()
 
 
+@dataclass
+class _Plane:
+    header: PlaneHeader
+    data: object                 # bitarray: fba_object_plane_data
+    start_code: bool             # precede by stuffing + fba_object_plane_start_code
+
+    def bits(self) -> int:
+        hw = BitWriter()
+        write_plane_header(hw, self.header)
+        return len(hw) + len(self.data)
+
+
+_CODES_AFTER_A_PLANE = (END_CODE, FBA_OBJECT_PLANE_START_CODE, LEGACY_PLANE_START_CODE)
+
+
+def _assemble(planes: list, stats: dict) -> bytes:
+    """Object start code, planes, stuffing + end code.
+
+    Two protections for decoders that look for start codes after a plane:
+    * notes item 3: a final plane shorter than the bits left in its byte gets ``skip_frames = 1``
+      and one ``0000`` chunk;
+    * notes item 2: where the 32 bits at the byte boundary a decoder peeks at after a plane
+      (the next one, or 8 bits on when aligned, §2.2) happen to read 0x000001B1 / 0x000001BB /
+      0x00000103 inside the next plane, that plane is preceded by stuffing + a plane start code,
+      so that neither a peeking decoder (visage) nor one that checks the stuffing pattern ends
+      the object or eats the plane there.  The check runs on the assembled stream and repeats
+      until no boundary is ambiguous (insertions shift the alignment of what follows)."""
+    marks = [p.start_code for p in planes]
+    while True:
+        w = BitWriter()
+        w.write(FBA_OBJECT_START_CODE, 32)
+        ends = []
+        protected = 0
+        for idx, p in enumerate(planes):
+            if marks[idx]:
+                v, nb = stuffing_bits(w.pos)
+                w.write(v, nb)
+                w.write(FBA_OBJECT_PLANE_START_CODE, 32)
+            h = p.header
+            h.skip_chunks = 0
+            hw = BitWriter()
+            write_plane_header(hw, h)
+            if idx == len(planes) - 1 and h.skip == 0 and \
+                    len(hw) + len(p.data) < 8 - w.pos % 8:
+                h.skip_chunks = 1
+                hw = BitWriter()
+                write_plane_header(hw, h)
+                protected = 1
+            w.write_bits(hw.bits)
+            w.write_bits(p.data)
+            ends.append(w.pos)
+        v, nb = stuffing_bits(w.pos)
+        w.write(v, nb)
+        w.write(END_CODE, 32)
+        bits = w.bits
+        bad = None
+        for idx, e in enumerate(ends[:-1]):
+            if marks[idx + 1]:
+                continue
+            b = e + 8 - e % 8
+            if b + 32 <= len(bits) and not bits.count(1, b, b + 23) and bits[b + 23] and \
+                    ba2int(bits[b:b + 32]) in _CODES_AFTER_A_PLANE:
+                bad = idx + 1
+                break
+        if bad is None:
+            stats["short_final_plane_protected"] = protected
+            stats["start_codes_inserted"] = sum(marks) - sum(p.start_code for p in planes)
+            return w.getvalue()
+        marks[bad] = True
+
+
 def _adaptive_cost(n: int, count: int) -> float:
     """Code length (bits) of ``count`` symbols in a fresh adaptive n-symbol model, up to the part
     that does not depend on n (Laplace estimator: log2((count + n - 1)! / (n - 1)!))."""
@@ -591,8 +651,7 @@ def encode_fba(animation: Animation, options: FbaEncoderOptions | None = None) -
 
 def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> FbaEncoded:
     e = _Encoder(animation, opt, scope)
-    w = BitWriter()
-    w.write(FBA_OBJECT_START_CODE, 32)
+    out = []
     k = 0
     first = True
     periods = []
@@ -609,20 +668,18 @@ def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> Fb
         periodic = opt.intra_period is not None and k > 0
         while True:
             coded, k_next, forced = e.plan_period(k, fq, bq, span_start)
-            p0 = w.pos
-            e.write_period(w, coded, k_next, fq, bq, periodic and k == span_start, first)
+            n0 = len(out)
+            e.write_period(out, coded, k_next, fq, bq, periodic and k == span_start, first)
             periods.append({"frame": e.rel[k], "fap_quant": fq if e.face is not None else None,
                             "bap_quant": bq if e.body is not None else None,
-                            "planes": len(coded), "bits": w.pos - p0, "forced": k != span_start})
+                            "planes": len(coded), "bits": sum(p.bits() for p in out[n0:]),
+                            "forced": k != span_start})
             first = False
             k = k_next
             if not forced or k >= e.F:
                 break
             e.stats["forced_intra"] += 1
-    v, nb = stuffing_bits(w.pos)
-    w.write(v, nb)
-    w.write(END_CODE, 32)
-    data = w.getvalue()
+    data = _assemble(out, e.stats)
     nout = e.rel[-1] + 1
     seconds = nout / (e.frame_rate if e.frame_rate > 0 else 30.0)
     report = {
@@ -632,6 +689,7 @@ def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> Fb
         "frame_rate": e.frame_rate, "bits_per_frame": 8 * len(data) / nout,
         "kbps": 8 * len(data) / seconds / 1000.0, "clamps": e.stats["clamps"],
         "short_final_plane_protected": e.stats["short_final_plane_protected"],
+        "start_codes_inserted": e.stats["start_codes_inserted"],
         "ranges": opt.ranges, "range_scope": scope, "periods": periods, "warnings": e.warnings,
         "quantisers": [(p["frame"], p["fap_quant"], p["bap_quant"]) for p in periods
                        if not p["forced"]],
@@ -657,11 +715,11 @@ def _choose_quant(e: _Encoder, k: int):
         e.stats = dict(saved[2])
         e.symbols = None
         try:
-            w = BitWriter()
+            out = []
             kk = k
             while True:
                 coded, k_next, forced = e.plan_period(kk, q, q, k)
-                e.write_period(w, coded, k_next, q, q, False, kk == 0)
+                e.write_period(out, coded, k_next, q, q, False, kk == 0)
                 kk = k_next
                 if not forced or kk >= e.F:
                     break
@@ -669,7 +727,8 @@ def _choose_quant(e: _Encoder, k: int):
             e.face_state, e.body_state, e.stats, e.symbols, e.range_scope = saved
         end = e.rel[kk] if kk < e.F else e.rel[-1] + 1
         frames = max(end - e.rel[k], 1)
-        return w.pos / (frames / (e.frame_rate if e.frame_rate > 0 else 30.0)) / 1000.0
+        nbits = sum(p.bits() for p in out)
+        return nbits / (frames / (e.frame_rate if e.frame_rate > 0 else 30.0)) / 1000.0
 
     lo, hi = 1, 31
     if rate(lo) <= target:

@@ -430,3 +430,28 @@ def test_cli_end_to_end(tmp_path, monkeypatch):
     r = run(cli, ["decode", "t.bifs", "-o", "t.json"])
     assert r.exit_code == 1 and "Traceback" not in r.output
     assert _files(tmp_path) == before
+
+
+# --- property: generated models survive every file form ---------------------------------------
+
+from hypothesis import given, settings, strategies as hs  # noqa: E402
+
+
+@settings(max_examples=12, deadline=None)
+@given(n=hs.integers(8, 160), quantised=hs.booleans(), seed=hs.integers(0, 2**16),
+       tables=hs.booleans(), body=hs.booleans())
+def test_generated_models_round_trip_all_forms(tmp_path_factory, n, quantised, seed, tables,
+                                               body):
+    d = tmp_path_factory.mktemp("rt")
+    scene = (synthetic_body(3 + n % 5, 3 + n % 4, quantised=quantised, seed=seed) if body else
+             synthetic_face(n, quantised=quantised, seed=seed, with_tables=tables))
+    save_scene(scene, None, d / "a.bifs")
+    decoded, cfg, _ = load_scene(d / "a.bifs")
+    if not quantised:
+        assert diff(scene, decoded, names=False) is None          # lossless without a QP
+    for form in ("b.json", "b.bt", "b.nhnt"):
+        save_scene(decoded, cfg, d / form)
+        again, c2, _ = load_scene(d / form)
+        assert diff(decoded, again, config=form != "b.json") is None, form
+        save_scene(again, c2, d / "c.bifs")
+        assert (d / "c.bifs").read_bytes() == (d / "a.bifs").read_bytes(), form

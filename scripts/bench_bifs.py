@@ -43,6 +43,7 @@ from fbacodec.bifs.codec import decode_stream, encode_stream  # noqa: E402
 from fbacodec.bifs.container import write_bifs_file  # noqa: E402
 from fbacodec.bifs.scene import Node  # noqa: E402
 from fbacodec.models import synthetic_face  # noqa: E402
+from fbacodec.tools.bifs_stats import bifs_stats  # noqa: E402
 
 TARGET_S = 2.0
 
@@ -136,6 +137,15 @@ def run(n: int, repeat: int) -> dict:
     rows = [bench_variant("BIFS, no quantisation", plain, repeat),
             bench_variant("BIFS, quantised", quant, repeat),
             bench_variant("BIFS, quantised + predictive", quant_pmf, repeat, predictive=True)]
+    # where the bits go, and what predictive coding saves per field (fbacodec stats)
+    dsi, oti, aus = encode_stream(quant_pmf, predictive=True)
+    st = bifs_stats(dsi, oti, [(0, aus[0], True)])
+    pmf = st["predictive"]
+    savings = {k: {"predictive_fields": v["fields"], "values": v["values"],
+                   "bits": v["field_bits"], "plain_bits": v["plain_field_bits"],
+                   "saved_bits": v["saved_bits"]} for k, v in pmf["fields"].items()}
+    shares = {"deformation_tables": st["by_table"]["deformation_tables"] / st["total_bits"],
+              **{k: v / st["total_bits"] for k, v in st["by_coding"].items()}}
     arrays = raw_arrays(plain)
     blob = b"".join(arrays.values())
     bt = write_bt(plain, config=plain.config).encode("utf-8")
@@ -150,7 +160,9 @@ def run(n: int, repeat: int) -> dict:
     worst_enc = max(r["encode_s"] for r in rows)
     worst_dec = max(r["decode_s"] for r in rows)
     return {"scene": f"synthetic_face({n})", "facts": _scene_facts(plain), "repeat": repeat,
-            "bifs": rows, "references": refs,
+            "bifs": rows, "references": refs, "predictive_savings": savings,
+            "predictive_saved_bits": pmf.get("saved_bits"),
+            "quantised_predictive_shares": {k: round(v, 4) for k, v in shares.items()},
             "largest_arrays": dict(sorted(((k, len(v)) for k, v in arrays.items()),
                                           key=lambda kv: -kv[1])[:6]),
             "target_s": TARGET_S, "encode_target_met": worst_enc < TARGET_S,
@@ -174,6 +186,15 @@ def format_table(res: dict) -> str:
     for k, v in res["references"].items():
         lines.append(f"{k:<34}{v:>11,}{v / raw:>8.2f}")
     lines.append("")
+    sh = res["quantised_predictive_shares"]
+    lines.append(f"quantised + predictive, share of the bits: deformation tables "
+                 f"{100 * sh['deformation_tables']:.1f}%, quantised values "
+                 f"{100 * sh['quantised']:.1f}%, raw values {100 * sh['raw']:.1f}%, predictive "
+                 f"fields {100 * sh['predictive']:.1f}%, structure {100 * sh['structure']:.1f}%")
+    lines.append(f"predictive coding saves {res['predictive_saved_bits'] // 8:,} bytes:")
+    for k, v in res["predictive_savings"].items():
+        lines.append(f"  {k:<28} {v['predictive_fields']} predictive field(s), "
+                     f"{v['plain_bits'] // 8:>9,} -> {v['bits'] // 8:>9,} bytes")
     lines.append("largest raw arrays: " + ", ".join(f"{k} {v:,}" for k, v in
                                                     res["largest_arrays"].items()))
     ok = res["encode_target_met"] and res["decode_target_met"]

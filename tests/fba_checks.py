@@ -70,9 +70,25 @@ def bap_steps(bq, table="active"):
 def check_bits(decoded, data: bytes):
     """Bit accounting: every plane's parts sum to its extent; all parts sum to the stream."""
     total = sum(decoded.container_bits.values())
-    prev_end = None
     for p in decoded.planes:
         assert all(v >= 0 for v in p.bits.values()), p.bits
         assert sum(p.bits.values()) == p.end_bit - p.start_bit, (p.index, p.bits)
         total += p.end_bit - p.start_bit
     assert total == 8 * len(data)
+
+
+def peek_codes(data, planes):
+    """Plane ends (all but the last) after which a peeking decoder (§2.2: skip to the next byte
+    boundary, 8 bits when aligned, read 32 bits, no stuffing check) sees an end / plane code."""
+    from bitarray import bitarray
+    bits = bitarray(endian="big")
+    bits.frombytes(data)
+    out = []
+    for p in planes[:-1]:
+        b = p.end_bit + 8 - p.end_bit % 8
+        if p.bits.get("stuffing"):
+            continue                         # a real plane start code follows
+        code = int(bits[b:b + 32].to01(), 2) if b + 32 <= len(bits) else None
+        if code in (0x000001B1, 0x000001BB, 0x00000103):
+            out.append(p.index)
+    return out

@@ -18,7 +18,7 @@ from fbacodec.fba import quant as Qm
 from fbacodec.fba.encoder import _align
 from fbacodec.tables import NUM_BAPS, NUM_FAPS
 
-from fba_checks import REALDATA, bap_steps, check_bits, check_track, fap_steps
+from fba_checks import REALDATA, bap_steps, check_bits, check_track, fap_steps, peek_codes
 
 FAP_FILES = sorted(REALDATA.glob("fap/*.fap")) if REALDATA.exists() else []
 BAP_FILES = sorted(REALDATA.glob("bap/*.bap")) if REALDATA.exists() else []
@@ -51,6 +51,7 @@ def test_real_fap_files(path, q):
     assert dec.planes[0].fap_quant == q
     check_track(src, dec.animation.face, fap_steps(q), ve_quant=q)
     check_bits(dec, enc.data)
+    assert peek_codes(enc.data, dec.planes) == []
     assert dec.frame_rate == pytest.approx(src.frame_rate, abs=1 / 32)
 
 
@@ -65,6 +66,7 @@ def test_real_bap_files(path, q):
     assert dec.planes[0].bap_quant == q
     check_track(src, dec.animation.body, bap_steps(q))
     check_bits(dec, enc.data)
+    assert peek_codes(enc.data, dec.planes) == []
 
 
 @needs_realdata
@@ -180,6 +182,7 @@ def test_random_animations_round_trip(case):
     assert encode_fba(anim, opts).data == enc.data           # deterministic
     dec = decode_fba(enc.data, bap_step_table=opts.bap_step_table)
     check_bits(dec, enc.data)
+    assert peek_codes(enc.data, dec.planes) == []          # notes item 2
     # notes item 4: a visage-style decoder (defaults re-applied while FAP 4's intra range is
     # 0/0) reads the same stream to the same frames
     vis = decode_fba(enc.data, bap_step_table=opts.bap_step_table, default_ranges="visage")

@@ -17,7 +17,7 @@ from fbacodec.fba import quant as Qm
 from fbacodec.fba.syntax import (BAP_LAYOUT, FAP_LAYOUT, read_plane_header, skip_chunks,
                                  encode_frame_rate, decode_frame_rate)
 
-from fba_checks import REALDATA, bap_steps, check_bits, check_track, fap_steps
+from fba_checks import REALDATA, bap_steps, check_bits, check_track, fap_steps, peek_codes
 
 SPEC16_HEX = ("00 00 01 BA B1 90 01 96 00 02 49 24 90 FC BF FF F9 7F FF E6 FF FF CD FF FF 74 22 "
               "7E 2F 00 00 01 B1")
@@ -568,22 +568,6 @@ def test_garbage_skip_counts_are_bounded():
     assert e.value.pos == 212
 
 
-def _peek_codes(data, planes):
-    """Plane ends (all but the last) after which a peeking decoder (§2.2: skip to the next byte
-    boundary, 8 bits when aligned, read 32 bits, no stuffing check) sees an end / plane code."""
-    bits = bitarray(endian="big")
-    bits.frombytes(data)
-    out = []
-    for p in planes[:-1]:
-        b = p.end_bit + 8 - p.end_bit % 8
-        if p.bits.get("stuffing"):
-            continue                         # a real plane start code follows
-        code = int(bits[b:b + 32].to01(), 2) if b + 32 <= len(bits) else None
-        if code in (0x000001B1, 0x000001BB, 0x00000103):
-            out.append(p.index)
-    return out
-
-
 @pytest.mark.skipif(not (REALDATA / "fap" / "vreng_eyes_v20.fap").exists(),
                     reason="real data not found")
 def test_note2_encoder_inserts_a_plane_start_code_before_a_start_code_look_alike(monkeypatch):
@@ -598,7 +582,7 @@ def test_note2_encoder_inserts_a_plane_start_code_before_a_start_code_look_alike
     enc = encode_fba(Animation(face=src), opt)
     assert enc.report["start_codes_inserted"] == 1
     dec = decode_fba(enc.data)
-    assert _peek_codes(enc.data, dec.planes) == []
+    assert peek_codes(enc.data, dec.planes) == []
     assert dec.container_bits["plane_start_codes"] == 32
     check_track(src, dec.animation.face, fap_steps(13))
     # the same stream without the protection has the look-alike
@@ -606,5 +590,5 @@ def test_note2_encoder_inserts_a_plane_start_code_before_a_start_code_look_alike
     bare = encode_fba(Animation(face=src), opt)
     assert len(bare.data) < len(enc.data)
     bdec = decode_fba(bare.data)
-    assert len(_peek_codes(bare.data, bdec.planes)) >= 1   # (2 here: the insertion also
+    assert len(peek_codes(bare.data, bdec.planes)) >= 1   # (2 here: the insertion also
     # shifts the alignment of everything after it)

@@ -110,6 +110,7 @@ def test_nhnt_triple_is_gpacs_and_reads_back(tmp_path):
     assert diff(stream, back, names=False, config=False, defaults=True) is None
     # the base name works too, and so does GPAC's own export
     assert load_scene(tmp_path / "x")[2]["kind"] == "nhnt"
+    assert load_scene(tmp_path / "x.media")[2]["source"] == str(tmp_path / "x.nhnt")
     gp, _, _ = load_scene(GPAC / "fba_face_noqp.nhnt")
     assert diff(gp, back) is None
 
@@ -455,3 +456,27 @@ def test_generated_models_round_trip_all_forms(tmp_path_factory, n, quantised, s
         assert diff(decoded, again, config=form != "b.json") is None, form
         save_scene(again, c2, d / "c.bifs")
         assert (d / "c.bifs").read_bytes() == (d / "a.bifs").read_bytes(), form
+
+
+GPAC_PMF = SHARED / "vectors" / "gpac-pmf"
+
+
+@pytest.mark.skipif(not GPAC_PMF.is_dir(), reason="../shared/vectors/gpac-pmf not present")
+def test_stats_find_the_predictive_fields_of_gpac_pmf_vectors():
+    manifest = json.loads((GPAC_PMF / "manifest.json").read_text())
+    for name, m in manifest.items():
+        st = scene_stats(GPAC_PMF / (name + ".nhnt"))
+        files = sum((GPAC_PMF / (name + ext)).stat().st_size for ext in (".nhnt", ".media",
+                                                                         ".info"))
+        assert st["total_bits"] == 8 * files
+        check_groups(st)
+        got = {k: (v["fields"], v["values"], v["intra_modes"])
+               for k, v in st["predictive"]["fields"].items()}
+        want = {f"{f['node']}.{f['field']}": (1, f["numFields"], {str(f["intraMode"]): 1})
+                for f in m["pmf_fields"]}
+        assert got == want, name
+        assert st["by_coding"]["predictive"] == st["predictive"]["bits"] > 0
+        assert "plain_error" not in st["predictive"] and "saved_bits" in st["predictive"]
+    # the 2000-point body gains most from predictive coding (bifs.md 5.5's parameters)
+    st = scene_stats(GPAC_PMF / "pmf_body_2000.nhnt")
+    assert st["predictive"]["saved_bits"] > 0.4 * st["predictive"]["plain_stream_bits"]

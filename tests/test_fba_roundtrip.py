@@ -233,3 +233,35 @@ def test_real_file_at_a_kbps_target_with_intra_period():
     expect = _recon(src.values, steps) * src.mask
     assert np.array_equal(dec.animation.face.values[rel], expect)
     assert (2 * np.abs(dec.animation.face.values[rel] - src.values) <= steps).all()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                HealthCheck.data_too_large])
+@given(animations(), st.floats(0.2, 20.0), st.sampled_from([None, 3]))
+def test_random_animations_at_a_kbps_target(case, kbps, intra_period):
+    anim, opts = case
+    opts.kbps = kbps
+    opts.intra_period = intra_period
+    enc = encode_fba(anim, opts)
+    dec = decode_fba(enc.data, bap_step_table=opts.bap_step_table)
+    check_bits(dec, enc.data)
+    assert enc.report["kbps_met"] == (enc.report["kbps"] <= kbps)
+    face, body = anim.face, anim.body
+    if face is not None and body is not None:
+        face, body = _align(face, body)
+    from fba_checks import _recon
+    for src, out, qattr, table in ((face, dec.animation.face, "fap_quant", None),
+                                   (body, dec.animation.body, "bap_quant", opts.bap_step_table)):
+        if src is None:
+            continue
+        qs = np.repeat([getattr(p, qattr) for p in dec.planes], [p.skip + 1 for p in dec.planes])
+        assert ((1 <= qs) & (qs <= 31)).all()
+        rel = src.frame_numbers - src.frame_numbers[0]
+        if table is None:
+            steps = np.array(Qm.FAP_QP)[None, :] * qs[rel][:, None]
+        else:
+            steps = (np.array(Qm.BAP_STEP_TABLES[table])[None, :]
+                     * np.array(Qm.BAP_PRED_SCALE)[qs[rel]][:, None])
+        assert enc.report["clamps"] == 0
+        assert np.array_equal(out.values[rel], _recon(src.values, steps) * src.mask)
+        assert (2 * np.abs(out.values[rel] - src.values * src.mask) <= steps).all()

@@ -592,3 +592,29 @@ def test_note2_encoder_inserts_a_plane_start_code_before_a_start_code_look_alike
     bdec = decode_fba(bare.data)
     assert len(peek_codes(bare.data, bdec.planes)) >= 1   # (2 here: the insertion also
     # shifts the alignment of everything after it)
+
+
+def test_paramset_change_warns_and_the_missing_part_holds():
+    # a face+body stream whose last P plane is rewritten as face only: the body holds its last
+    # frame (and the change is warned about)
+    t = open_jaw([400, 420, 440])
+    b = BapTrack.empty(3, 25.0)
+    b.mask[:, 0] = True
+    b.values[:, 0] = [1700, 3400, 3400]
+    enc = encode_fba(Animation(face=t, body=b), FbaEncoderOptions(skip=False))
+    dec = decode_fba(enc.data)
+    last = dec.planes[-1]
+    bits = bitarray(endian="big")
+    bits.frombytes(enc.data)
+    s = bits.to01()
+    # rewrite the last P plane as face only: header 0 01 0 + its FAP segment, BAP segment dropped
+    fap_len = last.bits["fap_group_2"]
+    plane = "0010" + s[last.start_bit + 4:last.start_bit + 4 + fap_len]
+    new = s[:last.start_bit] + plane
+    k = 8 - len(new) % 8
+    new += "0" + "1" * (k - 1) + "00000000000000000000000110110001"
+    with pytest.warns(FormatWarning, match="fba_paramset_mask changes"):
+        out = decode_fba(bitarray(new).tobytes())
+    assert out.animation.face.values[:, 2].tolist() == [400, 420, 440]
+    assert out.animation.body.values[:, 0].tolist() == [1700, 3400, 3400]
+    assert out.animation.body.mask[:, 0].all()

@@ -18,7 +18,8 @@ from fbacodec.fba import quant as Qm
 from fbacodec.fba.encoder import _align
 from fbacodec.tables import NUM_BAPS, NUM_FAPS
 
-from fba_checks import REALDATA, bap_steps, check_bits, check_track, fap_steps, peek_codes
+from fba_checks import (REALDATA, _recon, bap_steps, check_bits, check_track, fap_steps,
+                        peek_codes)
 
 FAP_FILES = sorted(REALDATA.glob("fap/*.fap")) if REALDATA.exists() else []
 BAP_FILES = sorted(REALDATA.glob("bap/*.bap")) if REALDATA.exists() else []
@@ -229,7 +230,6 @@ def test_real_file_at_a_kbps_target_with_intra_period():
     qs = np.array(rows)
     rel = src.frame_numbers - src.frame_numbers[0]
     steps = np.array(Qm.FAP_QP)[None, :] * qs[rel][:, None]
-    from fba_checks import _recon
     expect = _recon(src.values, steps) * src.mask
     assert np.array_equal(dec.animation.face.values[rel], expect)
     assert (2 * np.abs(dec.animation.face.values[rel] - src.values) <= steps).all()
@@ -249,7 +249,6 @@ def test_random_animations_at_a_kbps_target(case, kbps, intra_period):
     face, body = anim.face, anim.body
     if face is not None and body is not None:
         face, body = _align(face, body)
-    from fba_checks import _recon
     for src, out, qattr, table in ((face, dec.animation.face, "fap_quant", None),
                                    (body, dec.animation.body, "bap_quant", opts.bap_step_table)):
         if src is None:
@@ -259,9 +258,20 @@ def test_random_animations_at_a_kbps_target(case, kbps, intra_period):
         rel = src.frame_numbers - src.frame_numbers[0]
         if table is None:
             steps = np.array(Qm.FAP_QP)[None, :] * qs[rel][:, None]
+            scaler = qs[rel]
         else:
-            steps = (np.array(Qm.BAP_STEP_TABLES[table])[None, :]
-                     * np.array(Qm.BAP_PRED_SCALE)[qs[rel]][:, None])
-        assert enc.report["clamps"] == 0
-        assert np.array_equal(out.values[rel], _recon(src.values, steps) * src.mask)
-        assert (2 * np.abs(out.values[rel] - src.values * src.mask) <= steps).all()
+            scale = np.array(Qm.BAP_PRED_SCALE)[qs[rel]]
+            steps = np.array(Qm.BAP_STEP_TABLES[table])[None, :] * scale[:, None]
+            scaler = scale
+        # levels beyond the widest range (31 * 60 // scaler) are clamped (the quantiser is the
+        # encoder's choice here, so a value near the limit may round past it)
+        maxlev = (1860 // scaler)[:, None]
+        st_ = np.where(steps == 0, 1, steps)
+        a = np.abs(src.values)
+        lev = np.where(a <= st_ // 2, 0, (a + st_ // 2) // st_) * np.sign(src.values)
+        clamped = np.abs(lev) > maxlev
+        expect = np.clip(lev, -maxlev, maxlev) * steps * src.mask
+        assert np.array_equal(out.values[rel], expect)
+        assert enc.report["clamps"] >= np.count_nonzero(clamped & src.mask)
+        ok = ~clamped | ~src.mask
+        assert (2 * np.abs(out.values[rel] - src.values * src.mask)[ok] <= steps[ok]).all()

@@ -48,7 +48,8 @@ Limits (robustness against hostile input; every violation raises a positioned
 * node nesting depth: ``max_depth`` (default 64) nested SFNodes;
 * element counts (vector-coded MF fields, routes, MultipleIndexedReplace) are checked against the
   bits remaining before anything is allocated; elements that may take 0 bits are limited to
-  ``MAX_ZERO_WIDTH_ELEMENTS`` (65536);
+  ``MAX_ZERO_WIDTH_ELEMENTS`` (65536); a predictive MF field's numFields to
+  ``MAX_ZERO_WIDTH_ELEMENTS`` plus the bits remaining (its elements may cost almost no bits);
 * strings/names are checked against the bits remaining;
 * unknown node codes, USE of undefined IDs, nodes outside the expected NDT, non-compliant QP14
   states and PROTO/XReplace/3D-mesh features (:class:`~fbacodec.errors.UnsupportedError`) are

@@ -39,6 +39,7 @@ from ..bits import BitReader, BitWriter, bitsize
 from ..entropy.sac import TOP, Model, SacDecoder, SacEncoder
 from ..errors import BitstreamError, EncodeError, EndOfStreamError, UnsupportedError
 from . import quant as Q
+from .coding import MAX_ZERO_WIDTH_ELEMENTS
 
 __all__ = ["PmfContext", "PmfSegment", "PmfEncodeResult", "decode_predictive_mf",
            "encode_predictive_mf", "lookahead_failures", "padding_fix", "MAX_COMP_NBITS",
@@ -61,7 +62,8 @@ class PmfContext:
     intersection, :func:`fbacodec.bifs.quant.type_on`); integer fields (categories 13, 14):
     ``int_offset`` (node-table minimum, e.g. -1 for coordIndex) and no bounds.
     ``max_fields``: the largest numFields the decoder accepts (elements may cost 0 bits, so
-    this bounds memory and time on hostile input).
+    this bounds memory and time on hostile input); the decoder also limits numFields to
+    ``MAX_ZERO_WIDTH_ELEMENTS`` (65536) plus the bits remaining after numFields.
     """
 
     category: int
@@ -324,9 +326,14 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
     if n == 0:
         raise r.error("predictive MF field with numFields 0 (GPAC crashes on it)", pos=npos,
                       expected=">= 1", found=0)
-    if n > ctx.max_fields:
-        raise r.error("predictive MF field numFields above the decoder's limit", pos=npos,
-                      expected=f"<= {ctx.max_fields}", found=n)
+    # Elements may cost (almost) no bits (intraMode 3, compNbBits 0, a skewed adaptive model),
+    # so the remaining bits alone do not bound numFields: the documented limit is
+    # MAX_ZERO_WIDTH_ELEMENTS plus one element per remaining bit (and ctx.max_fields).
+    limit = min(ctx.max_fields, MAX_ZERO_WIDTH_ELEMENTS + max(r.remaining(), 0))
+    if n > limit:
+        raise r.error(f"predictive MF field numFields {n} above the decoder's limit for "
+                      f"{r.remaining()} bits left ({MAX_ZERO_WIDTH_ELEMENTS} + 1 per bit)",
+                      pos=npos, expected=f"<= {limit}", found=n)
     mode = r.read(2, "intraMode")
     interval = None
     if mode == 1:

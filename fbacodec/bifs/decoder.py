@@ -282,7 +282,8 @@ class BifsDecoder:
                               pos=pos, expected=f"<= {MAX_ZERO_WIDTH_ELEMENTS}", found=count)
         elif count * min_bits > r.remaining():
             raise r.error(f"count {count} needs at least {count * min_bits} bits, "
-                          f"{r.remaining()} left", pos=pos)
+                          f"{r.remaining()} left", pos=pos,
+                          expected=f"count <= {r.remaining() // min_bits}", found=count)
 
     # -- nodes ---------------------------------------------------------------------------------
     def _sfnode(self, r: BitReader, ndt: str, depth: int) -> Node | None:
@@ -548,7 +549,9 @@ class BifsDecoder:
             nc = r.read(2, "SFImage numComponents") + 1
             n = w * h * nc
             if 8 * n > r.remaining():
-                raise r.error(f"SFImage of {n} bytes, {r.remaining()} bits left", pos=pos)
+                raise r.error(f"SFImage {w} x {h} x {nc} of {n} bytes, {r.remaining()} bits "
+                              f"left", pos=pos, expected=f"<= {r.remaining() // 8} bytes",
+                              found=n)
             return SFImage(w, h, nc, r.read_bytes(n, "SFImage pixels"))
         raise UnsupportedError(f"{sftype} values are not supported", r.pos, what=r.what)
 
@@ -557,7 +560,8 @@ class BifsDecoder:
         nb = r.read(5, "SFString length bits")
         n = r.read(nb, "SFString length")
         if 8 * n > r.remaining():
-            raise r.error(f"SFString of {n} bytes, {r.remaining()} bits left", pos=pos)
+            raise r.error(f"SFString of {n} bytes, {r.remaining()} bits left", pos=pos,
+                          expected=f"<= {r.remaining() // 8} bytes", found=n)
         return _decode_text(r.read_bytes(n, "SFString"))
 
 

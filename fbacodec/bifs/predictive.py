@@ -88,20 +88,27 @@ class PmfContext:
         return c if self.nbounds > 1 else 0
 
     def check(self, exc=EncodeError, pos=None, what=None):
+        """Raise ``exc`` (EncodeError, or a BitstreamError class given the bit ``pos`` and
+        stream name ``what``) if this context cannot be coded predictively."""
+        def fail(msg, **kw):
+            if issubclass(exc, BitstreamError):
+                return exc(msg, pos, what=what, **kw)
+            return exc(msg)
         if self.category in (9, 10):
             raise UnsupportedError(
                 "predictive normals/rotations (categories 9, 10) are not supported: GPAC's "
                 "decoder of them is untested and wrong for intra values (bifs.md 5.2)", pos,
                 what=what)
         if not 1 <= self.ncomp <= 3:
-            raise exc(f"predictive MF field with {self.ncomp} components (1..3 expected)")
+            raise fail(f"predictive MF field with {self.ncomp} components (1..3 expected)")
         if self.nbounds > 1 and self.ncomp != self.nbounds:
-            raise exc(f"category {self.category} needs {self.nbounds} components, "
-                      f"got {self.ncomp}")
+            raise fail(f"category {self.category} needs {self.nbounds} components, "
+                       f"got {self.ncomp}")
         if not 0 <= self.nbits <= 31:
-            raise exc(f"QNbBits {self.nbits} outside 0..31")
+            raise fail(f"predictive MF field QNbBits {self.nbits} outside 0..31",
+                       expected="0..31", found=self.nbits)
         if not self.is_int and (len(self.bmin) < self.ncomp or len(self.bmax) < self.ncomp):
-            raise exc("float predictive field needs bmin/bmax per component")
+            raise fail("float predictive field needs bmin/bmax per component")
 
     def reconstruct(self, codes) -> list:
         """Field values from codes (n x ncomp ints), as the decoder rebuilds them (5.2)."""

@@ -92,10 +92,18 @@ def test_quantised_values_are_the_quantisers_reconstruction(case):
     coord = shape.fields["geometry"].fields["coord"]
     assert coord.fields["point"] == [tuple(rec(p[c], lo[c], hi[c], nb) for c in range(3))
                                      for p in pts]
+    for p, g in zip(pts, coord.fields["point"]):     # ... which lies within half a step
+        for c in range(3):
+            step = (Q.f32(hi[c]) - Q.f32(lo[c])) / ((1 << nb) - 1)
+            clamped = min(max(p[c], lo[c]), hi[c])
+            assert abs(g[c] - clamped) <= step / 2 * (1 + 1e-5) + 1e-6, (p, g, step)
     assert shape.fields["geometry"].fields.get("coordIndex", []) == idx
     mat = shape.fields["appearance"].fields["material"]
     if tuple(Q.f32(c) for c in col) != (Q.f32(0.8),) * 3:
         assert mat.fields["diffuseColor"] == tuple(rec(c, 0.0, 1.0, cnb) for c in col)
+        cstep = 1.0 / ((1 << cnb) - 1)
+        for c, g in zip(col, mat.fields["diffuseColor"]):
+            assert abs(g - min(max(c, 0.0), 1.0)) <= cstep / 2 * (1 + 1e-5) + 1e-6
     fit = face.fields["fit"]
     assert fit.fields["FAPs"] == faps            # category 13 under the QP: exact
     # a local QP covers the next sibling only: the Face's FIT.FAPs is then plain 32-bit

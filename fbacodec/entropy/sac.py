@@ -56,7 +56,7 @@ from bitarray.util import ba2int
 
 from ..errors import BitstreamError, EncodeError, EndOfStreamError
 
-__all__ = ["Model", "SacEncoder", "SacDecoder", "TOP", "Q1", "Q2", "Q3", "MAX_FREQUENCY",
+__all__ = ["Model", "intra_model", "SacEncoder", "SacDecoder", "TOP", "Q1", "Q2", "Q3", "MAX_FREQUENCY",
            "ZERO_RUN_LIMIT", "DECODER_LOOKAHEAD", "SEGMENT_REWIND"]
 
 TOP = 65535
@@ -176,6 +176,21 @@ class Model:
         while i <= size:
             tree[i] += 1
             i += i & -i
+
+
+_INTRA_MODELS: dict[int, Model] = {}
+_INTRA_CACHE_LIMIT = 4096          # distinct sizes kept (hostile streams can ask for many)
+
+
+def intra_model(n: int) -> Model:
+    """The non-adaptive (intra, fba-stream.md §5.1) model of n symbols.  It never changes, so
+    one object per size is shared by every encoder and decoder."""
+    m = _INTRA_MODELS.get(n)
+    if m is None:
+        m = Model(n, False)
+        if len(_INTRA_MODELS) < _INTRA_CACHE_LIMIT:
+            _INTRA_MODELS[n] = m
+    return m
 
 
 class SacEncoder:

@@ -25,7 +25,7 @@ from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
-from ..entropy.sac import Model, SacDecoder
+from ..entropy.sac import Model, SacDecoder, intra_model
 from ..errors import EndOfStreamError, FormatWarning, UnsupportedError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
@@ -80,16 +80,6 @@ class FbaDecoded:
     frame_rate: float
     total_bits: int
 
-
-_INTRA_MODELS: dict[int, Model] = {}
-
-
-def _intra_model(n: int) -> Model:
-    """The non-adaptive (intra, §5.1) model of n symbols; it never changes, so one is shared."""
-    m = _INTRA_MODELS.get(n)
-    if m is None:
-        m = _INTRA_MODELS[n] = Model(n, False)
-    return m
 
 class _Part:
     """Decoder state of one part (§8)."""
@@ -170,7 +160,7 @@ def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bap_tab
                     dst[i] = sign * Qm.range_from_t(t[i], scaler)
     part.active = [i for i in layout.coding_order if mask[i]]
     steps = part.steps
-    part.runs = [(g, [(i, _intra_model(part.imax[i] - part.imin[i] + 1), part.imin[i], steps[i])
+    part.runs = [(g, [(i, intra_model(part.imax[i] - part.imin[i] + 1), part.imin[i], steps[i])
                       for i in plist]) for g, plist in _group_runs(part.active, part.group_of)]
     part.inter_plan = None
     part.seen = True
@@ -352,7 +342,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
         sac.start()
         for k in (0, 1, 2):
             if is_intra:
-                s = sac.decode(_intra_model(R[k] + 1))
+                s = sac.decode(intra_model(R[k] + 1))
                 ve[k] = s if k != 2 else Qm.dequant(s, fq)
             else:
                 s = sac.decode(ve_models[k]) - R[k]
@@ -366,7 +356,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
         for k in (3, 4, 5, 6):
             quantised = k in (4, 6)
             if is_intra:
-                s = sac.decode(_intra_model(R[k] + 1))
+                s = sac.decode(intra_model(R[k] + 1))
                 ve[k] = Qm.dequant(s, fq) if quantised else s
             else:
                 s = sac.decode(ve_models[k]) - R[k]

@@ -62,7 +62,7 @@ from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitWriter
-from ..entropy.sac import Model, SacEncoder
+from ..entropy.sac import Model, SacEncoder, intra_model
 from ..errors import EncodeError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
@@ -93,16 +93,6 @@ class FbaEncoded:
     report: dict
     symbols: list | None = None
 
-
-_INTRA_MODELS: dict[int, Model] = {}
-
-
-def _intra_model(n: int) -> Model:
-    """The non-adaptive (intra, §5.1) model of n symbols; it never changes, so one is shared."""
-    m = _INTRA_MODELS.get(n)
-    if m is None:
-        m = _INTRA_MODELS[n] = Model(n, False)
-    return m
 
 # -- per-part source preparation -------------------------------------------------------------
 
@@ -454,7 +444,7 @@ class _Encoder:
                 enc.start()
                 for kk in sub:
                     if kprev is None:
-                        m = _intra_model(R[kk] + 1)
+                        m = intra_model(R[kk] + 1)
                         s = e[kk]
                     else:
                         key = ("ve", kk)
@@ -474,7 +464,7 @@ class _Encoder:
             imax = rng[0]
             for i in act:
                 lo = imin[i]
-                m = _intra_model(imax[i] - lo + 1)
+                m = intra_model(imax[i] - lo + 1)
                 s = row[i] - lo
                 if rec is not None:
                     rec.append(((layout.name, i, serial), m.n, s, True))

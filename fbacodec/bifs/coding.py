@@ -52,6 +52,16 @@ class BifsStats:
     fields: dict = dc_field(default_factory=dict)        # (node type, field) -> bits
     quantised_bits: int = 0
     raw_bits: int = 0
+    # filled by the decoder only (finer measurements for fbacodec.tools.bifs_stats):
+    # (AU index, node type, start bit, end bit) of every non-NULL SFNode (USE included), with
+    # AU-relative bit offsets; AU index = ``access_units`` while that AU was decoded
+    node_spans: list = dc_field(default_factory=list)
+    # (node type, field) -> [quantised bits, raw bits] of the field's own SF values
+    field_coding: dict = dc_field(default_factory=dict)
+    # (node type, field) -> {"fields", "values", "bits", "intra_modes": {mode: count}} of the
+    # predictively coded instances (bits from the isPredictive bit on)
+    predictive_fields: dict = dc_field(default_factory=dict)
+    predictive_quantised_bits: int = 0   # quantised_bits counted inside predictive fields
 
     def parts_sum(self) -> int:
         return (sum(self.commands.values()) + sum(self.nodes.values())

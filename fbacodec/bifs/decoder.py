@@ -293,10 +293,13 @@ class BifsDecoder:
         start = r.pos
         s._push("nodes", "(node)", start)
         try:
-            return self._sfnode_body(r, ndt, depth, start)
+            node = self._sfnode_body(r, ndt, depth, start)
         finally:
             if s._acc is not None:
                 s._pop(r.pos)
+        if s.stats is not None and node is not None:
+            s.stats.node_spans.append((s.stats.access_units, node.type, start, r.pos))
+        return node
 
     def _set_node_key(self, key):
         if self.s._acc is not None:
@@ -389,14 +392,23 @@ class BifsDecoder:
     # -- fields --------------------------------------------------------------------------------
     def _field(self, r: BitReader, node: Node, f: FieldDef, depth: int):
         s = self.s
+        st = s.stats
+        if st is not None and f.sftype != "SFNode":
+            q0, r0 = st.quantised_bits, st.raw_bits
         s._push("fields", (node.type, f.name), r.pos)
         try:
             if not f.is_mf:
-                return self._sf(r, node, f, f.type, depth)
-            return self._mf(r, node, f, depth)
+                value = self._sf(r, node, f, f.type, depth)
+            else:
+                value = self._mf(r, node, f, depth)
         finally:
             if s._acc is not None:
                 s._pop(r.pos)
+        if st is not None and f.sftype != "SFNode":
+            acc = st.field_coding.setdefault((node.type, f.name), [0, 0])
+            acc[0] += st.quantised_bits - q0
+            acc[1] += st.raw_bits - r0
+        return value
 
     def _mf(self, r: BitReader, node: Node, f: FieldDef, depth: int):
         s = self.s
@@ -480,7 +492,21 @@ class BifsDecoder:
         except ImportError:
             raise UnsupportedError("predictive MF fields need fbacodec.bifs.predictive", pos,
                                    what=r.what) from None
-        return predictive.decode_field(self, r, node, f, pos)
+        st = self.s.stats
+        if st is None:
+            return predictive.decode_field(self, r, node, f, pos)
+        q0 = st.quantised_bits
+        info: dict = {}
+        values = predictive.decode_field(self, r, node, f, pos, info=info)
+        st.predictive_quantised_bits += st.quantised_bits - q0
+        d = st.predictive_fields.setdefault((node.type, f.name), {
+            "fields": 0, "values": 0, "bits": 0, "intra_modes": {}})
+        d["fields"] += 1
+        d["values"] += len(values)
+        d["bits"] += r.pos - pos
+        mode = str(info["intra_mode"])
+        d["intra_modes"][mode] = d["intra_modes"].get(mode, 0) + 1
+        return values
 
     def _sf(self, r: BitReader, node: Node, f: FieldDef, sftype: str, depth: int):
         if sftype == "SFNode":

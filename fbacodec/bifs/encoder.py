@@ -535,7 +535,7 @@ class BifsEncoder:
             params = self.pmf_fields.get((node.node_id, f.name))
             if params is None:
                 return False
-            ctx = P._context_for(s, f)
+            ctx = P.context_for(s, f)
             if ctx.is_int:
                 codes = Q.int_code_array([int(v) for v in values], ctx.int_offset, ctx.nbits,
                                          truncate=self.gpac_compat)

@@ -840,15 +840,12 @@ def context_for(state, f, pos: int | None = None, what: str | None = None,
                       field_type=f.type)
 
 
-_context_for = context_for       # the name the codec used first
-
-
-def decode_field(decoder, r: BitReader, node, f, pos: int) -> list:
+def decode_field(decoder, r: BitReader, node, f, pos: int, info: dict | None = None) -> list:
     """Called by ``BifsDecoder`` after an isPredictive bit of 1 (at ``pos``).  A coordIndex
     whose QP14 count is 0 (after a predictive Coordinate.point, 5.1) is parsed with QNbBits 0,
-    as GPAC does (every value -1)."""
+    as GPAC does (every value -1).  ``info``: as for :func:`decode_predictive_mf`."""
     ctx = context_for(decoder.s, f, pos, r.what, decoding=True)
-    return decode_predictive_mf(r, ctx)
+    return decode_predictive_mf(r, ctx, info)
 
 
 _COORD_NODES = ("Coordinate", "Coordinate2D")

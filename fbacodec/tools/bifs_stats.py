@@ -4,9 +4,9 @@ tables, commands and overhead, per access unit, and what predictive MF fields sa
 :func:`bifs_stats` decodes the stream with the codec's statistics collector
 (:class:`~fbacodec.bifs.codec.BifsDecoder` with ``collect_stats``), which attributes every bit of
 every AU to command overhead, node headers (USE/code/DEF/mask bits), fields (structure and values
-of the field, nested nodes excluded) and padding.  On top of it this module measures, with a thin
-decoder subclass, the bits of whole deformation-table subtrees, of predictively coded fields and
-the quantised/raw value bits of each field.
+of the field, nested nodes excluded) and padding, and records the finer measurements this module
+uses: the bit span of every node (for whole deformation-table subtrees), the predictively coded
+fields and the quantised/raw value bits of each field (:class:`~fbacodec.bifs.codec.BifsStats`).
 
 The result (plain JSON types) has ``total_bits`` = 8 x the file size, and groups that each sum to
 it exactly (checked here, :func:`check_groups`):
@@ -50,58 +50,6 @@ DEFORMATION_LISTS = (("FDP", "faceDefTables"), ("BDP", "bodyDefTables"))
 GROUPS = ("by_part", "by_node_type", "by_field", "by_coding", "by_table", "by_au")
 
 
-class _StatsDecoder(BifsDecoder):
-    """The codec's decoder plus three measurements the collector does not make."""
-
-    def __init__(self, config, **kw):
-        super().__init__(config, collect_stats=True, **kw)
-        self.deform_spans: list[tuple[int, int]] = []     # (start, end) bit spans of this AU
-        self.pmf_fields: dict[tuple[str, str], dict] = {}
-        self.pmf_quantised = 0                            # quantised_bits counted inside PMF
-        self.field_coding: dict[tuple[str, str], list[int]] = {}   # key -> [quantised, raw]
-
-    def _sfnode(self, r, ndt, depth):
-        start = r.pos
-        node = super()._sfnode(r, ndt, depth)
-        if node is not None and node.type in DEFORMATION_NODES:
-            self.deform_spans.append((start, r.pos))
-        return node
-
-    def _pmf(self, r, node, f, pos):
-        q0 = self.stats.quantised_bits
-        values = super()._pmf(r, node, f, pos)
-        self.pmf_quantised += self.stats.quantised_bits - q0
-        d = self.pmf_fields.setdefault((node.type, f.name), {"fields": 0, "values": 0, "bits": 0,
-                                                             "intra_modes": {}})
-        d["fields"] += 1
-        d["values"] += len(values)
-        d["bits"] += r.pos - pos
-        # the header just read (bifs.md 5.2): isPredictive, nbBits u(5), numFields, intraMode u(2)
-        bits = r.bits
-        nb = _uint(bits, pos + 1, 5)
-        mode = str(_uint(bits, pos + 6 + nb, 2))
-        d["intra_modes"][mode] = d["intra_modes"].get(mode, 0) + 1
-        return values
-
-    def _field(self, r, node, f, depth):
-        if f.sftype == "SFNode":
-            return super()._field(r, node, f, depth)
-        st = self.stats
-        q0, r0 = st.quantised_bits, st.raw_bits
-        value = super()._field(r, node, f, depth)
-        acc = self.field_coding.setdefault((node.type, f.name), [0, 0])
-        acc[0] += st.quantised_bits - q0
-        acc[1] += st.raw_bits - r0
-        return value
-
-
-def _uint(bits, pos: int, n: int) -> int:
-    v = 0
-    for b in bits[pos:pos + n].tolist():
-        v = 2 * v + int(b)
-    return v
-
-
 def _union_bits(spans: list[tuple[int, int]]) -> int:
     total, end = 0, -1
     for a, b in sorted(spans):
@@ -136,21 +84,23 @@ def bifs_stats(dsi: bytes, oti: int, aus: Iterable, *, file_bits: int | None = N
     """
     aus = [tuple(a) for a in aus]
     cfg = decode_bifs_config(bytes(dsi), oti)
-    dec = _StatsDecoder(cfg, gpac_compat=gpac_compat)
+    dec = BifsDecoder(cfg, gpac_compat=gpac_compat, collect_stats=True)
     stream = BifsStream(cfg, timescale=timescale)
     records = []
     deform_bits = 0
     for k, item in enumerate(aus):
         t, data = item[0], item[1]
         before = _snapshot(dec.stats)
-        dec.deform_spans = []
+        first_span = len(dec.stats.node_spans)
         au = dec.decode_au(data, t)
         if len(item) > 2:
             au.is_rap = bool(item[2])
         stream.access_units.append(au)
         after = _snapshot(dec.stats)
         d = {key: after[key] - before[key] for key in after}
-        au_deform = _union_bits(dec.deform_spans)
+        au_deform = _union_bits([(a, b) for _k, typ, a, b in dec.stats.node_spans[first_span:]
+                                 if typ in DEFORMATION_NODES])
+        del dec.stats.node_spans[first_span:]          # only this AU's spans are needed
         deform_bits += au_deform
         records.append({"index": k, "time": t, "bytes": len(data), "bits": d["total"],
                         "commands": [_command_name(c) for c in au.commands],
@@ -167,7 +117,7 @@ def bifs_stats(dsi: bytes, oti: int, aus: Iterable, *, file_bits: int | None = N
     deform_bits += sum(st.fields.get(k, 0) for k in DEFORMATION_LISTS)
 
     predictive = None
-    pmf_bits = sum(d["bits"] for d in dec.pmf_fields.values())
+    pmf_bits = sum(d["bits"] for d in st.predictive_fields.values())
     if cfg.use_predictive_mf_field:
         predictive = _predictive_report(stream, dec, au_bits, compare_plain, gpac_compat)
 
@@ -177,14 +127,14 @@ def bifs_stats(dsi: bytes, oti: int, aus: Iterable, *, file_bits: int | None = N
                    "is_command_stream": cfg.is_command_stream, "dsi_hex": bytes(dsi).hex()}
     return stats_from_collector(st, file_bits=file_bits, au_records=records,
                                 deformation_bits=deform_bits, predictive_bits=pmf_bits,
-                                predictive_quantised_bits=dec.pmf_quantised,
-                                field_coding=dec.field_coding, config=config_info,
+                                predictive_quantised_bits=st.predictive_quantised_bits,
+                                field_coding=st.field_coding, config=config_info,
                                 predictive=predictive)
 
 
-def _predictive_report(stream: BifsStream, dec: _StatsDecoder, au_bits: int,
+def _predictive_report(stream: BifsStream, dec: BifsDecoder, au_bits: int,
                        compare_plain: bool, gpac_compat: bool) -> dict:
-    fields = {f"{t}.{f}": dict(v) for (t, f), v in sorted(dec.pmf_fields.items())}
+    fields = {f"{t}.{f}": dict(v) for (t, f), v in sorted(dec.stats.predictive_fields.items())}
     out: dict[str, Any] = {"fields": fields,
                            "bits": sum(v["bits"] for v in fields.values()),
                            "stream_bits": au_bits}

@@ -256,6 +256,31 @@ def check_frame_number(fn: int, prev: int | None, line: Line, source: str) -> No
                          line=line.number, column=line.columns[0])
 
 
+def read_frame_records(text: str, source: str, *, kind: str, example: str, versions,
+                       unknown_version: str, columns: int, known: dict[int, str | None],
+                       foreign: tuple[range, str]):
+    """The part of a .fap/.bap reader both kinds share: header, version check (an unknown
+    version adds the warning ``unknown_version``, formatted with ``version``), frame records
+    and their masks normalised to ``columns`` flags (:func:`normalise_masks`).  Returns
+    ``(header, warn, pairs, masks)``."""
+    lines, eof_line = content_lines(text)
+    header = parse_header(lines, eof_line, source, kind, example)
+    warn = Warnings(source)
+    if header.version not in versions:
+        warn.add(unknown_version.format(version=repr(header.version)))
+    pairs = frame_pairs(lines, eof_line, source)
+    masks = normalise_masks(pairs, columns=columns, source=source, warn=warn, kind=kind,
+                            foreign=foreign, known=known)
+    return header, warn, pairs, masks
+
+
+def frame_number(vline: Line, prev: int | None, source: str) -> int:
+    """The frame number opening value line ``vline``; it must exceed ``prev``."""
+    fn = parse_int(vline.tokens[0], vline, 0, source, "frame number", None, minimum=0)
+    check_frame_number(fn, prev, vline, source)
+    return fn
+
+
 def header_count_warning(header: Header, frame_numbers, warn: Warnings) -> None:
     """The header's NFRAMES is advisory.  It may count the frame records or give the sequence
     length (last frame number + 1, the EPFL header's "Sequence length", what Xface needs since it

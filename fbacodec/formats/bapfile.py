@@ -28,9 +28,8 @@ from ..animation import BapTrack
 from ..errors import EncodeError
 from ..fileio import read_input_bytes
 from ..tables import NUM_BAPS
-from ._asciiframes import (Warnings, check_frame_number, check_writable_frames, clean_name,
-                           content_lines, decode_text, format_number, frame_pairs,
-                           header_count_warning, normalise_masks, parse_header, parse_int,
+from ._asciiframes import (check_writable_frames, clean_name, decode_text, format_number,
+                           frame_number, header_count_warning, parse_int, read_frame_records,
                            value_count_error)
 
 KNOWN_BAP_VERSIONS = ("2.1", "3.0", "3.1", "3.2")
@@ -54,16 +53,12 @@ BAP_DIALECTS: dict[str, BapDialect] = {
 def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
     """Read the text of a .bap file.  Raises ParseError (with line and column) on malformed
     input; issues one FormatWarning per kind of repaired oddity."""
-    lines, eof_line = content_lines(text)
-    header = parse_header(lines, eof_line, source, "BAP", "3.2 hello.bap 15 49")
-    warn = Warnings(source)
-    if header.version not in KNOWN_BAP_VERSIONS:
-        warn.add(f"unknown BAP file version {header.version!r} (expected 3.1, 3.2 or Greta's 2.1);"
-                 f" read by its mask length")
-    pairs = frame_pairs(lines, eof_line, source)
-    masks = normalise_masks(pairs, columns=NUM_BAPS, source=source, warn=warn, kind="BAP",
-                            foreign=(range(60, 80), "FAP"),
-                            known={186: None, 295: None, 296: None})
+    header, warn, pairs, masks = read_frame_records(
+        text, source, kind="BAP", example="3.2 hello.bap 15 49", versions=KNOWN_BAP_VERSIONS,
+        unknown_version="unknown BAP file version {version} (expected 3.1, 3.2 or Greta's 2.1); "
+                        "read by its mask length",
+        columns=NUM_BAPS, known={186: None, 295: None, 296: None},
+        foreign=(range(60, 80), "FAP"))
     n = len(pairs)
     frame_numbers = np.zeros(n, np.int64)
     mask = np.zeros((n, NUM_BAPS), bool)
@@ -71,10 +66,7 @@ def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
     prev = None
     for f, ((mline, vline), flags) in enumerate(zip(pairs, masks)):
         toks = vline.tokens
-        fn = parse_int(toks[0], vline, 0, source, "frame number", None, minimum=0)
-        check_frame_number(fn, prev, vline, source)
-        prev = fn
-        frame_numbers[f] = fn
+        frame_numbers[f] = prev = frame_number(vline, prev, source)
         on = [k for k in range(NUM_BAPS) if flags[k]]
         if len(toks) - 1 != len(on):
             raise value_count_error(vline, mline, f"{len(on)} value(s)", len(toks) - 1, len(on),

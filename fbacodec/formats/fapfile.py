@@ -37,9 +37,8 @@ import numpy as np
 from ..animation import FapTrack
 from ..fileio import read_input_bytes
 from ..tables import NUM_FAPS
-from ._asciiframes import (Warnings, check_frame_number, check_writable_frames, clean_name,
-                           content_lines, decode_text, format_number, frame_pairs,
-                           header_count_warning, normalise_masks, parse_header, parse_int,
+from ._asciiframes import (check_writable_frames, clean_name, decode_text, format_number,
+                           frame_number, header_count_warning, parse_int, read_frame_records,
                            value_count_error)
 
 KNOWN_FAP_VERSIONS = ("2.0", "2.1", "2.2")
@@ -76,17 +75,11 @@ FAP_DIALECTS: dict[str, FapDialect] = {
 def parse_fap(text: str, source: str = "<fap>") -> FapTrack:
     """Read the text of a .fap file.  Raises ParseError (with line and column) on malformed
     input; issues one FormatWarning per kind of repaired oddity."""
-    lines, eof_line = content_lines(text)
-    header = parse_header(lines, eof_line, source, "FAP", "2.1 anger.fap 25 108")
-    warn = Warnings(source)
-    if header.version not in KNOWN_FAP_VERSIONS:
-        warn.add(f"unknown FAP file version {header.version!r} (expected 2.0 or 2.1); "
-                 f"read as 2.1")
-    pairs = frame_pairs(lines, eof_line, source)
-    masks = normalise_masks(pairs, columns=NUM_FAPS, source=source, warn=warn, kind="FAP",
-                            foreign=(range(150, 400), "BAP"),
-                            known={68: None,
-                                   69: "the 69th (Greta's unused slot) was dropped"})
+    header, warn, pairs, masks = read_frame_records(
+        text, source, kind="FAP", example="2.1 anger.fap 25 108", versions=KNOWN_FAP_VERSIONS,
+        unknown_version="unknown FAP file version {version} (expected 2.0 or 2.1); read as 2.1",
+        columns=NUM_FAPS, known={68: None, 69: "the 69th (Greta's unused slot) was dropped"},
+        foreign=(range(150, 400), "BAP"))
     n = len(pairs)
     frame_numbers = np.zeros(n, np.int64)
     mask = np.zeros((n, NUM_FAPS), bool)
@@ -97,10 +90,7 @@ def parse_fap(text: str, source: str = "<fap>") -> FapTrack:
     prev = None
     for f, ((mline, vline), flags) in enumerate(zip(pairs, masks)):
         toks = vline.tokens
-        fn = parse_int(toks[0], vline, 0, source, "frame number", None, minimum=0)
-        check_frame_number(fn, prev, vline, source)
-        prev = fn
-        frame_numbers[f] = fn
+        frame_numbers[f] = prev = frame_number(vline, prev, source)
         m1, m2 = flags[0], flags[1]
         low = [k for k in range(2, NUM_FAPS) if flags[k]]
         found = len(toks) - 1

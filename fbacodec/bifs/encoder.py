@@ -227,10 +227,11 @@ class BifsEncoder:
                                   f"(use IndexedValueInsert)")
             self._pos_type(w, cmd.position, 8)
             self._sfnode(w, cmd.node, nd.field("children").ndt, 0)
-        elif isinstance(cmd, IndexedValueInsert):
-            w.write(0, 2)
+        elif isinstance(cmd, (IndexedValueInsert, IndexedValueReplace)):
+            # Insert (code 0) and Replace (code 2) of an indexed value share their syntax
+            w.write(0 if isinstance(cmd, IndexedValueInsert) else 2, 2)
             w.write(2, 2)
-            target = self._node_ref(w, cmd.node, "IndexedValueInsert target")
+            target = self._node_ref(w, cmd.node, f"{type(cmd).__name__} target")
             f = self._mf_field_ref(w, target, cmd.field)
             self._pos_type(w, cmd.position, 16)
             self._element(w, target, f, cmd.value, 0)
@@ -268,13 +269,6 @@ class BifsEncoder:
             target = self._node_ref(w, cmd.node, "FieldReplace target")
             f = self._field_ref(w, target, cmd.field, "IN")
             self._field(w, target, f, cmd.value, 0)
-        elif isinstance(cmd, IndexedValueReplace):
-            w.write(2, 2)
-            w.write(2, 2)
-            target = self._node_ref(w, cmd.node, "IndexedValueReplace target")
-            f = self._mf_field_ref(w, target, cmd.field)
-            self._pos_type(w, cmd.position, 16)
-            self._element(w, target, f, cmd.value, 0)
         elif isinstance(cmd, RouteReplace):
             w.write(2, 2)
             w.write(3, 2)

@@ -128,7 +128,9 @@ def _is_default(f: FieldDef, v) -> bool:
     if f.type == "MFNode":
         return not v
     try:
-        return _norm_value(f.type, v) == _norm_value(f.type, f.default)
+        a, b = _norm_value(f.type, v), _norm_value(f.type, f.default)
+        # repr tells -0.0 from 0.0: a negative zero is sent, so that it round-trips
+        return a == b and repr(a) == repr(b)
     except (TypeError, ValueError):
         return False
 

@@ -6,8 +6,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from fba_checks import _recon, bap_steps, check_track, fap_steps
 from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba
 from fbacodec.formats.framesjson import parse_frames_json
 
@@ -77,3 +79,32 @@ def test_streams_do_not_rely_on_untransmitted_ranges(vec, monkeypatch):
     monkeypatch.setattr(D, "_Part", OtherPart)
     other = decode_fba(data, bap_step_table=table)
     _same(normal.animation, other.animation)
+
+
+@pytest.mark.parametrize("vec", MANIFEST, ids=lambda v: v["name"])
+def test_vector_decode_is_the_quantiser_reconstruction_of_its_source(vec):
+    # the expected decodes above were written by the codec itself; this ties them to the
+    # source: every value is dequant(quant(v)) within half a step (fba_checks, §6.1), except
+    # the values the encoder reports as clamped to the widest representable level
+    name, o = vec["name"], vec["options"]
+    src = parse_frames_json((VECTORS / f"{name}.source.json").read_text())
+    clamps = encode_fba(src, FbaEncoderOptions(**o)).report["clamps"]
+    dec = decode_fba((VECTORS / f"{name}.fba").read_bytes(), bap_step_table=o["bap_step_table"])
+    if clamps == 0:
+        if src.face is not None:
+            check_track(src.face, dec.animation.face, fap_steps(o["fap_quant"]),
+                        ve_quant=o["fap_quant"])
+        if src.body is not None:
+            check_track(src.body, dec.animation.body,
+                        bap_steps(o["bap_quant"], o["bap_step_table"]))
+        return
+    assert src.face is None, "only the body vector is expected to clamp"
+    steps = bap_steps(o["bap_quant"], o["bap_step_table"])
+    rel = src.body.frame_numbers - src.body.frame_numbers[0]
+    got = dec.animation.body.values[rel]
+    expect = _recon(src.body.values, steps[None, :]) * src.body.mask
+    off = got != expect
+    assert int(off.sum()) == clamps
+    # a clamped value keeps its sign and is smaller in magnitude than the reconstruction
+    assert (np.sign(got[off]) == np.sign(expect[off])).all()
+    assert (np.abs(got[off]) < np.abs(expect[off])).all()

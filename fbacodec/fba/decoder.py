@@ -367,11 +367,7 @@ def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
         group_bits[1] += r.pos - p0
     # low-level FAP segment (always present)
     _low_segment(r, sac, part, is_intra, group_bits)
-    for g in range(1, 11):
-        if group_bits[g]:
-            pbits[f"fap_group_{g}"] = group_bits[g]
-    if group_bits[0]:
-        pbits["fap_header"] = pbits.get("fap_header", 0) + group_bits[0]
+    _charge_groups(pbits, group_bits, "fap")
     mask = part.mask
     values = [prev[i] if mask[i] else 0 for i in range(NUM_FAPS)]
     values[0] = values[1] = 0
@@ -438,6 +434,16 @@ def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
 
 # -- body ------------------------------------------------------------------------------------
 
+def _charge_groups(pbits: dict, group_bits: list, part: str) -> None:
+    """Add a plane's data bits by group (``group_bits[g]``, g >= 1) to ``pbits`` as
+    ``<part>_group_<g>``; ``group_bits[0]`` (bits outside any group) goes to ``<part>_header``."""
+    for g in range(1, len(group_bits)):
+        if group_bits[g]:
+            pbits[f"{part}_group_{g}"] = group_bits[g]
+    if group_bits[0]:
+        pbits[f"{part}_header"] = pbits.get(f"{part}_header", 0) + group_bits[0]
+
+
 def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int,
                  bap_table: str):
     group_bits = [0] * 25
@@ -446,11 +452,7 @@ def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict,
     elif not part.seen:
         raise r.error("P plane with BAP data before any intra plane with BAP data", pos=hdr_pos)
     _low_segment(r, sac, part, is_intra, group_bits)
-    for g in range(1, 25):
-        if group_bits[g]:
-            pbits[f"bap_group_{g}"] = group_bits[g]
-    if group_bits[0]:
-        pbits["bap_header"] = pbits.get("bap_header", 0) + group_bits[0]
+    _charge_groups(pbits, group_bits, "bap")
     mask = part.mask
     prev = part.prev
     return (mask, [prev[i] if mask[i] else 0 for i in range(NUM_BAPS)])

@@ -141,11 +141,7 @@ class BifsDecoder:
             if sub == 1:
                 return self._extended(r, pos)
             if sub == 2:
-                target = self._node_ref(r, "IndexedValueInsert target")
-                f = self._mf_field_ref(r, target, pos)
-                position = self._pos_type(r, 16)
-                value = self._element(r, target, f, 0)
-                return [IndexedValueInsert(target.node_id, f.name, value, position)]
+                return [self._indexed_value(r, pos, IndexedValueInsert)]
             route = self._route(r)
             return [RouteInsert(route)]
         if ctype == 1:
@@ -175,11 +171,7 @@ class BifsDecoder:
             value = self._field(r, target, f, 0)
             return [FieldReplace(target.node_id, f.name, value)]
         if sub == 2:
-            target = self._node_ref(r, "IndexedValueReplace target")
-            f = self._mf_field_ref(r, target, pos)
-            position = self._pos_type(r, 16)
-            value = self._element(r, target, f, 0)
-            return [IndexedValueReplace(target.node_id, f.name, value, position)]
+            return [self._indexed_value(r, pos, IndexedValueReplace)]
         rid = r.read(self.config.route_id_bits, "routeID")
         out_node = self._node_ref(r, "route source")
         out_f = self._field_ref(r, out_node, "OUT")
@@ -261,6 +253,15 @@ class BifsDecoder:
                 self._check_count(r, count, 1 + 4 * max(1, self.config.node_id_bits), cpos)
                 routes = [self._route(r) for _ in range(count)]
         return SceneReplace(root, routes, s.use_names)
+
+    def _indexed_value(self, r: BitReader, pos: int, cls):
+        """IndexedValueInsert / IndexedValueReplace (same syntax): node, MF field, position,
+        one element."""
+        target = self._node_ref(r, f"{cls.__name__} target")
+        f = self._mf_field_ref(r, target, pos)
+        position = self._pos_type(r, 16)
+        value = self._element(r, target, f, 0)
+        return cls(target.node_id, f.name, value, position)
 
     def _route(self, r: BitReader) -> Route:
         rid = None

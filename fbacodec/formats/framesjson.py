@@ -143,13 +143,20 @@ def _sub(ctx: _Ctx, d, path: str, fields: tuple[str, ...]) -> list[int]:
     return [ctx.integer(d.get(k, 0), f"{path}.{k}") for k in fields]
 
 
-def _face(ctx: _Ctx, face, rate, path: str = "$.face") -> FapTrack:
-    ctx.obj(face, path, ("name", "frame_rate", "frames"))
-    rate = _frame_rate(ctx, face["frame_rate"], f"{path}.frame_rate") if "frame_rate" in face else rate
+def _track_head(ctx: _Ctx, track, rate, path: str, frame_keys: tuple[str, ...]):
+    """What a face and a body track share: their keys, frame rate (the track's, else the
+    top-level ``rate``), frames and frame numbers -> ``(rate, frames, frame_numbers)``."""
+    ctx.obj(track, path, ("name", "frame_rate", "frames"))
+    if "frame_rate" in track:
+        rate = _frame_rate(ctx, track["frame_rate"], f"{path}.frame_rate")
     if rate is None:
         raise ctx.error(path, "no frame_rate (give one at the top level or in the track)")
-    frames = _frames(ctx, face, path)
-    fn = _frame_numbers(ctx, frames, path, ("frame", "faps", "viseme", "expression"))
+    frames = _frames(ctx, track, path)
+    return rate, frames, _frame_numbers(ctx, frames, path, frame_keys)
+
+
+def _face(ctx: _Ctx, face, rate, path: str = "$.face") -> FapTrack:
+    rate, frames, fn = _track_head(ctx, face, rate, path, ("frame", "faps", "viseme", "expression"))
     n = len(frames)
     t = FapTrack(rate, fn, np.zeros((n, NUM_FAPS), bool), np.zeros((n, NUM_FAPS), np.int64),
                  np.zeros((n, 4), np.int64), np.zeros((n, 6), np.int64), _name(ctx, face, path))
@@ -170,12 +177,7 @@ def _face(ctx: _Ctx, face, rate, path: str = "$.face") -> FapTrack:
 
 
 def _body(ctx: _Ctx, body, rate, path: str = "$.body") -> BapTrack:
-    ctx.obj(body, path, ("name", "frame_rate", "frames"))
-    rate = _frame_rate(ctx, body["frame_rate"], f"{path}.frame_rate") if "frame_rate" in body else rate
-    if rate is None:
-        raise ctx.error(path, "no frame_rate (give one at the top level or in the track)")
-    frames = _frames(ctx, body, path)
-    fn = _frame_numbers(ctx, frames, path, ("frame", "baps"))
+    rate, frames, fn = _track_head(ctx, body, rate, path, ("frame", "baps"))
     n = len(frames)
     t = BapTrack(rate, fn, np.zeros((n, NUM_BAPS), bool), np.zeros((n, NUM_BAPS), np.int64),
                  _name(ctx, body, path))

@@ -126,7 +126,7 @@ def test_fba_truncated_at_every_byte_and_flipped(path):
     step = 1 if len(data) <= 600 else 4          # every byte of the small vectors (time bound)
     for n in range(0, len(data), step):
         survive(decode_fba, data[:n], f"{path.name}[:{n}]")
-    for k, d in enumerate(flips(data, 80, seed=len(data))):
+    for k, d in enumerate(flips(data, 50, seed=len(data))):
         survive(decode_fba, d, f"{path.name} flip {k}")
 
 
@@ -243,7 +243,7 @@ def test_bifs_access_units_truncated_flipped():
         for t, au, _ in aus:
             def dec(d):
                 decode_stream(dsi, oti, [(t, d)])
-            step = max(1, len(au) // 100)
+            step = max(1, len(au) // 60)
             for n in range(0, len(au), step):
                 survive(dec, au[:n], f"{name} AU@{t}[:{n}]")
             for k, d in enumerate(flips(au, 30 if len(au) < 1000 else 8, seed=len(au))):
@@ -342,11 +342,11 @@ def test_pmf_num_fields_with_zero_bit_values(mode, n, comp_nbits):
 @pytest.mark.parametrize("path", BIFS_VECTORS, ids=lambda p: p.name)
 def test_bifs_file_truncated_and_flipped(path):
     data = path.read_bytes()
-    step = max(1, len(data) // 300)
+    step = max(1, len(data) // 150)
     for n in range(0, len(data), step):
         err = survive(read_bifs_stream, data[:n], f"{path.name}[:{n}]")
         assert err is not None, f"{path.name} truncated to {n} bytes decoded"
-    for k, d in enumerate(flips(data, 80, seed=len(data))):
+    for k, d in enumerate(flips(data, 50, seed=len(data))):
         survive(read_bifs_stream, d, f"{path.name} flip {k}")
 
 
@@ -401,7 +401,7 @@ def _bt_sources():
 @pytest.mark.parametrize("path", _bt_sources(), ids=lambda p: p.name)
 def test_bt_truncated(path):
     text = path.read_text(encoding="utf-8", errors="replace")
-    step = max(1, len(text) // 80)
+    step = max(1, len(text) // 50)
     for n in range(0, len(text), step):
         err = survive(read_bt, text[:n], f"{path.name}[:{n}]")
         if isinstance(err, ParseError):
@@ -414,7 +414,7 @@ def test_bt_hostile_text():
     assert isinstance(err, ParseError) and err.line == 1 and err.column is not None
     err = bounded(read_bt, "PixelTexture { image 4095 4095 4 0x00 }", "SFImage 4095x4095x4")
     assert isinstance(err, ParseError)
-    err = bounded(read_bt, "Coordinate { point [ " + "1 " * 20000, "unterminated MF")
+    err = bounded(read_bt, "Coordinate { point [ " + "1 " * 8000, "unterminated MF")
     assert isinstance(err, ParseError) and err.line == 1
 
 

@@ -525,3 +525,20 @@ def test_report_numbers():
     print(f"\nhostile inputs: {STATS['cases']} cases, slowest {STATS['slowest']:.3f} s "
           f"({STATS['slowest_case']}), peak {STATS['peak'] / 2 ** 20:.1f} MB")
     assert STATS["slowest"] < CASE_SECONDS
+
+
+def test_fba_encoder_refuses_absurd_frame_gaps():
+    # a .fap whose frame numbers jump by 10^12 would be sent as ~6.7e10 skip chunks: refused
+    mask = "0 0 1 " + "0 " * 65 + "\n"
+    text = "2.1 x 25 2\n" + mask + "0 5\n" + mask + "1000000000000 7\n"
+    anim = Animation(face=parse_fap(text))
+    err = bounded(encode_fba, anim, "frame gap 10^12")
+    assert isinstance(err, EncodeError) and "1000000000000" in str(err)
+    # the largest gap the decoder outputs is still encoded, in bounded time and size
+    ok = Animation(face=parse_fap(text.replace("1000000000000", "131071")))
+    enc = encode_fba(ok)
+    assert len(enc.data) < 5000
+    assert decode_fba(enc.data).animation.face.nframes == 131072
+    err = survive(encode_fba, Animation(face=parse_fap(text.replace("1000000000000", "131072"))),
+                  "frame gap 2^17")
+    assert isinstance(err, EncodeError)

@@ -66,6 +66,7 @@ from ..entropy.sac import Model, SacEncoder, intra_model
 from ..errors import EncodeError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
+from .decoder import MAX_OUTPUT_FRAMES
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_PLANE_START_CODE, PlaneHeader,
                      encode_frame_rate, minmax_table_bits, stuffing_bits, write_group_masks,
@@ -199,6 +200,16 @@ class _Encoder:
                 raise EncodeError("a track without frames cannot be encoded")
             if t is not None and np.any(np.diff(t.frame_numbers) <= 0):
                 raise EncodeError("frame numbers must be strictly increasing")
+            if t is not None and t.nframes > 1:
+                # a gap is sent as skipped frames (4 bits per 15): a gap beyond what the
+                # decoder outputs at all is refused instead of written for minutes/gigabytes
+                gaps = np.diff(t.frame_numbers)
+                k = int(np.argmax(gaps))
+                if gaps[k] >= MAX_OUTPUT_FRAMES:
+                    raise EncodeError(
+                        f"frame numbers jump from {int(t.frame_numbers[k])} to "
+                        f"{int(t.frame_numbers[k + 1])}: a gap of {MAX_OUTPUT_FRAMES} frames or "
+                        f"more (the decoder's output limit) cannot be sent as skipped frames")
         if face is not None and body is not None:
             if abs(face.frame_rate - body.frame_rate) > 1e-6:
                 raise EncodeError(f"face and body frame rates differ ({face.frame_rate} vs "

@@ -79,7 +79,8 @@ def test_quantised_values_are_the_quantisers_reconstruction(case):
     is_local = s.access_units[0].commands[0].root.fields["children"][0].fields["isLocal"]
     tr, face = ch[1], ch[2]
     got_t = tr.fields.get("translation", (0.0, 0.0, 0.0))
-    if t == (0.0, 0.0, 0.0):            # the default: not written, hence not quantised
+    if repr(tuple(map(float, t))) == repr((0.0, 0.0, 0.0)):
+        # the default (a -0.0 component is not the default): not written, hence not quantised
         assert "translation" not in tr.fields
         t = got_t
     else:

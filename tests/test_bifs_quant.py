@@ -304,7 +304,11 @@ def test_rotation_round_trip(x, y, z, angle, nbits):
         return np.concatenate([[math.cos(r[3] / 2)], ax * math.sin(r[3] / 2)])
     q1, q2 = quat((x, y, z, angle)), quat(got)
     err = min(np.abs(q1 - q2).max(), np.abs(q1 + q2).max())
-    assert err <= 4.0 / (1 << (nbits - 1)) + 1e-4
+    # the float32 reconstruction angle = 2 acos(q0) (§4.6, as GPAC) cannot resolve half-angles
+    # below sqrt(2 * 2^-24) ~ 3.5e-4: q0 within one float32 ulp of 1 reads as angle 0
+    # (hypothesis found angle 7.7e-4 at nbits 15 coming back as 0)
+    acos_floor = math.sqrt(2 * 2.0 ** -24)
+    assert err <= 4.0 / (1 << (nbits - 1)) + 1e-4 + acos_floor
 
 
 # --- §4.8 efficient float ------------------------------------------------------------------

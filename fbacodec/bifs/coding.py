@@ -122,15 +122,18 @@ def _norm_value(ftype: str, v):
     return v
 
 
-def _is_default(f: FieldDef, v) -> bool:
+def _is_default(f: FieldDef, v, signed_zero: bool = True) -> bool:
+    """Whether ``v`` is field ``f``'s default (and need not be sent).  With ``signed_zero`` a
+    -0.0 is not the default 0.0 (so that it round-trips); without it, as C's ``==`` (GPAC's
+    comparison, assumed for ``gpac_compat``)."""
     if f.type == "SFNode":
         return v is None
     if f.type == "MFNode":
         return not v
     try:
         a, b = _norm_value(f.type, v), _norm_value(f.type, f.default)
-        # repr tells -0.0 from 0.0: a negative zero is sent, so that it round-trips
-        return a == b and repr(a) == repr(b)
+        # repr tells -0.0 from 0.0
+        return a == b and (not signed_zero or repr(a) == repr(b))
     except (TypeError, ValueError):
         return False
 

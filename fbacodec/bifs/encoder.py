@@ -424,7 +424,8 @@ class BifsEncoder:
             if k not in names:
                 raise EncodeError(f"{node.type} has no field {k!r}")
         todo = [f for f in def_fields
-                if f.name in node.fields and not _is_default(f, node.fields[f.name])]
+                if f.name in node.fields
+                and not _is_default(f, node.fields[f.name], signed_zero=not self.gpac_compat)]
         for f in nd.fields:
             if f.def_ is None and f.name in node.fields and f.event in ("eventIn", "eventOut"):
                 raise EncodeError(f"{node.type}.{f.name} is an {f.event}: it has no value in a "

@@ -608,3 +608,17 @@ def test_qp14_count_per_ifs_and_use_of_a_coordinate():
     got = [c.fields["geometry"].fields["coordIndex"] for c in dec.commands[0].root
            .fields["children"][1:]]
     assert got == [[0, 1, 2, -1], [19, 0, 7, -1], [2, 1, 0, -1]]
+
+
+def test_negative_zero_is_sent_unless_gpac_compat():
+    # -0.0 == 0.0 (the default), but it is another float32: sent by default so that JSON/BT ->
+    # BIFS -> JSON is the identity; gpac_compat drops it, as GPAC's C comparison does
+    def decoded_fields(compat):
+        s = BifsStream(BifsConfig(), [AccessUnit(0, [SceneReplace(Node("Group", {"children": [
+            Node("Transform", {"translation": (0.0, -0.0, 0.0)})]}))])])
+        dsi, oti, aus = encode_stream(s, gpac_compat=compat)
+        d = decode_stream(dsi, oti, [(0, aus[0])])
+        return d.access_units[0].commands[0].root.fields["children"][0].fields
+    got = decoded_fields(False)["translation"]
+    assert repr(got) == "(0.0, -0.0, 0.0)"
+    assert decoded_fields(True) == {}

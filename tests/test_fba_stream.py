@@ -138,7 +138,9 @@ def test_note2_aligned_start_code_inside_planes_does_not_end_the_object():
     k = 8 - end % 8
     tail.extend("0" + "1" * (k - 1))
     tail.frombytes(bytes.fromhex("000001B6"))
-    with pytest.raises(BitstreamError):
+    # the bits after the stuffing are parsed as a plane (a paramset change is only a warning),
+    # and that "plane" is not a valid one
+    with pytest.raises(BitstreamError), pytest.warns(FormatWarning, match="fba_paramset_mask"):
         decode_fba(tail.tobytes())
     # the same with 0x1B1 ends cleanly
     tail[-8:] = bitarray("10110001")

@@ -38,12 +38,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from fbacodec.bifs import nodetables as nt  # noqa: E402
-from fbacodec.bifs.bt import write_bt  # noqa: E402
+from fbacodec.scene.bt import write_bt  # noqa: E402
 from fbacodec.bifs.codec import decode_stream, encode_stream  # noqa: E402
-from fbacodec.bifs.container import write_bifs_file  # noqa: E402
-from fbacodec.bifs.scene import Node  # noqa: E402
+from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
+from fbacodec.scene.model import Node  # noqa: E402
 from fbacodec.models import synthetic_face  # noqa: E402
-from fbacodec.tools.bifs_stats import bifs_stats  # noqa: E402
+from fbacodec.scene.stats import bifs_stats  # noqa: E402
 
 TARGET_S = 2.0
 

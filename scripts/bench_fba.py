@@ -4,12 +4,12 @@ For every file in ../shared/realdata/fap and ../shared/realdata/bap (relative to
 
 * bits per frame and kbit/s at fap_quant / bap_quant 1, 2, 4, 8, and the largest reconstruction
   error (|decoded - source|, FAPU or 1e-5 rad) with every decoded value checked against the
-  quantiser reconstruction (fbacodec.tools.fba_check);
+  quantiser reconstruction (fbacodec.fba.check);
 * the source file under gzip -9 and xz -9e, in bits per frame (the general-purpose baselines);
 * the naive encoding (``ranges="default"``: §6.3 default ranges, all four tables and the frame
   rate in every intra plane, no skip) and the ratio default / naive;
 * the ideal adaptive code length of the symbols the encoder coded in inter planes (a Laplace
-  estimator per model, fbacodec.tools.fba_stats.laplace_code_length, over the sequence recorded
+  estimator per model, fbacodec.fba.stats.laplace_code_length, over the sequence recorded
   with ``record_symbols``) against the bits the arithmetic coder actually spent on them (the data
   parts of the inter planes; the 4-bit inter plane headers are not symbols and are shown apart);
 * encode and decode speed in frames per second (best of several runs) and peak memory
@@ -40,8 +40,8 @@ from fbacodec.animation import Animation  # noqa: E402
 from fbacodec.errors import FormatWarning  # noqa: E402
 from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba  # noqa: E402
 from fbacodec.formats import read_bap, read_fap  # noqa: E402
-from fbacodec.tools.fba_check import check_reconstruction  # noqa: E402
-from fbacodec.tools.fba_stats import (compressed_bits, laplace_code_length,  # noqa: E402
+from fbacodec.fba.check import check_reconstruction  # noqa: E402
+from fbacodec.fba.stats import (compressed_bits, laplace_code_length,  # noqa: E402
                                       part_kind, stats_from_decoded)
 
 REALDATA = REPO.parent / "shared" / "realdata"

@@ -28,13 +28,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fbacodec.bifs.bt import write_bt  # noqa: E402
-from fbacodec.bifs.container import read_bifs_stream, write_bifs_file  # noqa: E402
-from fbacodec.bifs.scene import AccessUnit, FieldReplace, NodeReplace  # noqa: E402
-from fbacodec.bifs.scenejson import scene_to_json  # noqa: E402
+from fbacodec.scene.bt import write_bt  # noqa: E402
+from fbacodec.containers.bifsfile import read_bifs_stream, write_bifs_file  # noqa: E402
+from fbacodec.scene.model import AccessUnit, FieldReplace, NodeReplace  # noqa: E402
+from fbacodec.scene.scenejson import scene_to_json  # noqa: E402
 from fbacodec.models import synthetic_body, synthetic_face  # noqa: E402
-from fbacodec.tools.bifs_stats import bifs_stats  # noqa: E402
-from fbacodec.tools.bifs_tool import encode_scene, parse_scene  # noqa: E402
+from fbacodec.scene.stats import bifs_stats  # noqa: E402
+from fbacodec.scene.files import encode_scene, parse_scene  # noqa: E402
 
 OUT = ROOT / "testvectors" / "bifs"
 

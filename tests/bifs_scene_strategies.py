@@ -10,7 +10,7 @@ import string
 from hypothesis import strategies as st
 
 from fbacodec.bifs import nodetables as nt
-from fbacodec.bifs.scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
+from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
                                  IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                                  Node, NodeDelete, NodeInsert, NodeReplace, ODUrl, Route,
                                  RouteDelete, RouteInsert, SceneReplace, SFImage)

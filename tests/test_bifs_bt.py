@@ -1,4 +1,4 @@
-"""BT reader/writer (fbacodec.bifs.bt) on GPAC's vectors, round trips, and malformed input."""
+"""BT reader/writer (fbacodec.scene.bt) on GPAC's vectors, round trips, and malformed input."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from fbacodec.bifs import bt
-from fbacodec.bifs.bt import format_float32, read_bt, write_bt
-from fbacodec.bifs.compare import diff
-from fbacodec.bifs.scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
+from fbacodec.scene import bt
+from fbacodec.scene.bt import format_float32, read_bt, write_bt
+from fbacodec.scene.compare import diff
+from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
                                  IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                                  MultipleIndexedReplace, MultipleReplace, Node, NodeDelete,
                                  NodeDeleteEx, NodeInsert, NodeReplace, ODUrl, Route, RouteDelete,
@@ -366,7 +366,7 @@ def test_vrml_file():
 
 
 def test_sfimage_text():
-    from fbacodec.bifs.bt import _Parser
+    from fbacodec.scene.bt import _Parser
     p = _Parser("2 1 3 0xFF0000 0x00FF00", "img")
     img = p.sf_value("SFImage", "test")
     assert img == SFImage(2, 1, 3, bytes.fromhex("FF000000FF00"))

@@ -11,9 +11,9 @@ from bitarray import bitarray
 from fbacodec.bifs import nodetables as nt
 from fbacodec.bifs import quant as Q
 from fbacodec.bifs.codec import (BifsDecoder, BifsEncoder, decode_stream, encode_stream)
-from fbacodec.bifs.compare import diff, diff_nodes
+from fbacodec.scene.compare import diff, diff_nodes
 from fbacodec.bifs.config import config_for_stream, decode_bifs_config, encode_bifs_config
-from fbacodec.bifs.scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
+from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
                                  GlobalQuantizer, IndexedValueDelete, IndexedValueInsert,
                                  IndexedValueReplace, MultipleIndexedReplace, MultipleReplace,
                                  Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace, ODUrl,

@@ -11,10 +11,10 @@ import pytest
 
 from fbacodec.bifs import quant as Q
 from fbacodec.bifs.codec import BifsDecoder, decode_stream, encode_stream
-from fbacodec.bifs.compare import diff
+from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import decode_bifs_config, iter_scene_nodes
-from fbacodec.bifs.container import read_nhnt
-from fbacodec.bifs.scene import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
+from fbacodec.containers.bifsfile import read_nhnt
+from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 P = SHARED / "vectors" / "gpac-pmf"

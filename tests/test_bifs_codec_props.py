@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from bifs_scene_strategies import streams
 from fbacodec.bifs import quant as Q
 from fbacodec.bifs.codec import decode_stream, encode_stream
-from fbacodec.bifs.compare import diff
+from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import iter_scene_nodes
-from fbacodec.bifs.scene import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
+from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 from fbacodec.errors import EncodeError
 
 SETTINGS = settings(max_examples=60, deadline=None,

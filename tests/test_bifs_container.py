@@ -8,11 +8,11 @@ from pathlib import Path
 
 import pytest
 
-from fbacodec.bifs.container import (BIFS_MAGIC, nhnt_bytes, parse_nhnt, read_bifs_file,
+from fbacodec.containers.bifsfile import (BIFS_MAGIC, nhnt_bytes, parse_nhnt, read_bifs_file,
                                      read_bifs_stream, read_nhnt, write_bifs_file,
                                      write_bifs_stream, write_nhnt)
-from fbacodec.bifs.compare import diff
-from fbacodec.bifs.scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, Node,
+from fbacodec.scene.compare import diff
+from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, Node,
                                  SceneReplace)
 from fbacodec.errors import BitstreamError, EncodeError
 

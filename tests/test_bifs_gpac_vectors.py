@@ -11,12 +11,12 @@ import pytest
 from bitarray import bitarray
 
 from fbacodec.bifs import quant as Q
-from fbacodec.bifs.bt import read_bt
+from fbacodec.scene.bt import read_bt
 from fbacodec.bifs.codec import BifsDecoder, decode_stream, encode_stream
-from fbacodec.bifs.compare import diff
+from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import config_for_stream, decode_bifs_config, encode_bifs_config
-from fbacodec.bifs.container import nhnt_bytes, read_nhnt
-from fbacodec.bifs.scene import FieldReplace, NodeInsert, NodeReplace, SceneReplace
+from fbacodec.containers.bifsfile import nhnt_bytes, read_nhnt
+from fbacodec.scene.model import FieldReplace, NodeInsert, NodeReplace, SceneReplace
 from fbacodec.errors import EncodeError
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"

@@ -524,7 +524,7 @@ def test_speed_10000_points():
 # --- full access units through the BIFS codec --------------------------------------------------
 
 def _walk(n, out):
-    from fbacodec.bifs.scene import Node
+    from fbacodec.scene.model import Node
     if isinstance(n, Node):
         if n not in out:
             out.append(n)

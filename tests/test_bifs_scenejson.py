@@ -1,4 +1,4 @@
-"""Scene JSON (fbacodec.bifs.scenejson): lossless round trips, the documented layout, errors."""
+"""Scene JSON (fbacodec.scene.scenejson): lossless round trips, the documented layout, errors."""
 
 from __future__ import annotations
 
@@ -11,15 +11,15 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from fbacodec.bifs.bt import read_bt
-from fbacodec.bifs.compare import diff
-from fbacodec.bifs.scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
+from fbacodec.scene.bt import read_bt
+from fbacodec.scene.compare import diff
+from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
                                  GlobalQuantizer, IndexedValueDelete, IndexedValueInsert,
                                  IndexedValueReplace, MultipleIndexedReplace, MultipleReplace,
                                  Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace, ODUrl,
                                  Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace,
                                  SFImage)
-from fbacodec.bifs.scenejson import FORMAT, scene_from_json, scene_to_json
+from fbacodec.scene.scenejson import FORMAT, scene_from_json, scene_to_json
 from fbacodec.errors import ParseError
 
 from bifs_scene_strategies import streams
@@ -139,7 +139,7 @@ def test_exact_values_and_types():
     assert cm[12]["values"] == [[0, "a"], [9, {"od": 1}]]
     assert cm[-1] == {"command": "SceneReplace", "root": None, "routes": [], "use_names": True}
     assert obj["timescale"] == 25 and cfg.pixel_width == 640
-    from fbacodec.bifs.scenejson import _In
+    from fbacodec.scene.scenejson import _In
     assert _In().value("SFImage", {"width": 2, "height": 1, "components": 3,
                                    "pixels": "ff000000ff00"}, "$") == img
     assert _In().value("SFTime", 0.1, "$") == 0.1                # SFTime: float64, exact

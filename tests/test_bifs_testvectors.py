@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from fbacodec.bifs.compare import diff
-from fbacodec.bifs.container import read_bifs_file, read_bifs_stream, write_bifs_file
-from fbacodec.bifs.scenejson import scene_from_json, scene_to_json
-from fbacodec.tools.bifs_stats import bifs_stats
-from fbacodec.tools.bifs_tool import encode_scene, parse_scene
+from fbacodec.scene.compare import diff
+from fbacodec.containers.bifsfile import read_bifs_file, read_bifs_stream, write_bifs_file
+from fbacodec.scene.scenejson import scene_from_json, scene_to_json
+from fbacodec.scene.stats import bifs_stats
+from fbacodec.scene.files import encode_scene, parse_scene
 
 VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "bifs"
 MANIFEST = json.loads((VECTORS / "manifest.json").read_text()) if (VECTORS / "manifest.json"

@@ -1,4 +1,4 @@
-"""fbacodec.tools.bifs_tool / bifs_stats: scene files, conversions, stats, bad input."""
+"""fbacodec.scene.files / bifs_stats: scene files, conversions, stats, bad input."""
 
 from __future__ import annotations
 
@@ -9,17 +9,17 @@ from types import SimpleNamespace
 
 import pytest
 
-from fbacodec.bifs.bt import write_bt
+from fbacodec.scene.bt import write_bt
 from fbacodec.bifs.codec import encode_stream
-from fbacodec.bifs.compare import diff
-from fbacodec.bifs.container import read_bifs_file, write_bifs_file
+from fbacodec.scene.compare import diff
+from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file
 from fbacodec.bits import BitWriter
 from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, FbaCodecError, ParseError
 from fbacodec.models import synthetic_body, synthetic_face
-from fbacodec.tools import bifs_tool as bt_tool
-from fbacodec.tools.bifs_stats import (DEFORMATION_NODES, check_groups, format_bifs_stats,
+from fbacodec.scene import files as bt_tool
+from fbacodec.scene.stats import (DEFORMATION_NODES, check_groups, format_bifs_stats,
                                        stats_from_collector)
-from fbacodec.tools.bifs_tool import (SceneFileError, cli_decode, cli_encode, cli_stats,
+from fbacodec.scene.files import (SceneFileError, cli_decode, cli_encode, cli_stats,
                                       load_scene, save_scene, scene_stats)
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
@@ -234,7 +234,7 @@ def test_stats_from_synthetic_collector():
 def test_stats_of_text_scene_encodes_first(tmp_path):
     face = synthetic_face(100)
     (tmp_path / "f.json").write_text(json.dumps(__import__(
-        "fbacodec.bifs.scenejson", fromlist=["x"]).scene_to_json(face)))
+        "fbacodec.scene.scenejson", fromlist=["x"]).scene_to_json(face)))
     st = cli_stats(_inp(tmp_path / "f.json", "scene"), True)
     dsi, oti, aus = encode_stream(face)
     assert st["total_bits"] == 8 * len(write_bifs_file(oti, dsi, 1000, [(0, aus[0], True)]))
@@ -311,7 +311,7 @@ def _good_bifs() -> bytes:
 
 def _deep_au() -> bytes:
     from fbacodec.bifs.codec import BifsEncoder
-    from fbacodec.bifs.scene import AccessUnit, BifsConfig, Node, SceneReplace
+    from fbacodec.scene.model import AccessUnit, BifsConfig, Node, SceneReplace
     node = Node("WorldInfo", {"title": "deep"})
     for _ in range(80):                      # deeper than the decoder's limit (64)
         node = Node("Group", {"children": [node]})

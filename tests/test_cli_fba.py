@@ -435,32 +435,6 @@ def test_help_teaches_with_examples():
 
 # --- BIFS dispatch ------------------------------------------------------------------------------
 
-def test_scene_inputs_go_to_the_bifs_tool(tmp_path, monkeypatch):
-    scene = tmp_path / "scene.bt"
-    scene.write_text("InitialObjectDescriptor {}\n")
-    sj = tmp_path / "scene.json"
-    sj.write_text('{"format": "fbacodec-scene", "version": 1}')
-    import fbacodec.tools
-    monkeypatch.setitem(sys.modules, "fbacodec.tools.bifs_tool", None)   # as if missing
-    monkeypatch.delattr(fbacodec.tools, "bifs_tool", raising=False)
-    for src in (scene, sj):
-        out = tmp_path / "scene.bifs"
-        assert_bad_input(run("encode", src, "-o", out), out, contains="not yet available")
-    calls = []
-
-    class Fake:
-        @staticmethod
-        def cli_encode(inputs, output, options):
-            calls.append((inputs[0].kind, output))
-            return {"ok": 1}
-
-    monkeypatch.setitem(sys.modules, "fbacodec.tools.bifs_tool", Fake)
-    monkeypatch.setattr(fbacodec.tools, "bifs_tool", Fake, raising=False)
-    res = assert_ok(run("encode", sj, "-o", tmp_path / "s.bifs", "--json"))
-    assert json.loads(res.stdout) == {"ok": 1}
-    assert calls == [("scene", str(tmp_path / "s.bifs"))]
-
-
 def test_clamped_values_are_reported(tmp_path):
     mask = ["0"] * 68
     mask[18] = "1"                          # close_t_l_eyelid: QP 1, largest level 1860
@@ -478,8 +452,8 @@ def test_clamped_values_are_reported(tmp_path):
 
 
 def test_scene_round_trip_through_the_real_bifs_tool(tmp_path):
-    """The dispatch reaches fbacodec.tools.bifs_tool (its own tests cover the scenes)."""
-    pytest.importorskip("fbacodec.tools.bifs_tool")
+    """The dispatch reaches fbacodec.scene.files (its own tests cover the scenes)."""
+    pytest.importorskip("fbacodec.scene.files")
     bt = REALDATA.parent / "vectors" / "gpac" / "fba_body.bt"
     if not bt.exists():
         pytest.skip(f"{bt} not found")

@@ -1,4 +1,4 @@
-"""fbacodec.tools.fba_check: the reconstruction check used by `fbacodec demo` and the benchmark."""
+"""fbacodec.fba.check: the reconstruction check used by `fbacodec demo` and the benchmark."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from fbacodec.animation import Animation, BapTrack, FapTrack
 from fbacodec.demo import demo_animation
 from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba
 from fbacodec.fba.quant import dequant, quant
-from fbacodec.tools.fba_check import check_reconstruction, reconstruct
+from fbacodec.fba.check import check_reconstruction, reconstruct
 
 
 @settings(max_examples=200, deadline=None)

@@ -1,4 +1,4 @@
-"""fbacodec.tools.fba_stats: bit accounting, text table, Laplace estimator, gzip/xz sizes.
+"""fbacodec.fba.stats: bit accounting, text table, Laplace estimator, gzip/xz sizes.
 
 Synthetic decoder results (planes with known part sizes) test the accounting exactly; the real
 decoder is exercised at the end and in tests/test_cli_fba.py.
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from fbacodec.animation import Animation, BapTrack, FapTrack
-from fbacodec.tools.fba_stats import (BAP_GROUP_NAMES, FAP_GROUP_NAMES, compressed_bits,
+from fbacodec.fba.stats import (BAP_GROUP_NAMES, FAP_GROUP_NAMES, compressed_bits,
                                       format_stats, laplace_code_length, part_kind, part_label,
                                       stats_from_decoded)
 
@@ -228,7 +228,7 @@ def animations(draw):
        ranges=st.sampled_from(["tight", "default"]), start_codes=st.booleans())
 def test_every_grouping_sums_for_encoded_streams(anim, q, period, ranges, start_codes):
     from fbacodec.fba import FbaEncoderOptions, encode_fba
-    from fbacodec.tools.fba_stats import fba_stats
+    from fbacodec.fba.stats import fba_stats
     enc = encode_fba(anim, FbaEncoderOptions(fap_quant=q, bap_quant=q, intra_period=period,
                                              ranges=ranges, plane_start_codes=start_codes))
     s = fba_stats(enc.data)

@@ -26,10 +26,10 @@ from fbacodec.animation import Animation, FapTrack
 from fbacodec.bifs import (BifsDecoder, BifsEncoder, config_for_stream, decode_bifs_config,
                            decode_stream, encode_bifs_config, parse_nhnt, read_bifs_file,
                            read_bifs_stream, write_bifs_file)
-from fbacodec.bifs.bt import read_bt
+from fbacodec.scene.bt import read_bt
 from fbacodec.bifs.predictive import PmfContext, decode_predictive_mf
-from fbacodec.bifs.scene import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
-from fbacodec.bifs.scenejson import scene_from_json, scene_to_json
+from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
+from fbacodec.scene.scenejson import scene_from_json, scene_to_json
 from fbacodec.bits import BitReader, BitWriter
 from fbacodec.errors import (BitstreamError, EncodeError, EndOfStreamError, FbaCodecError,
                              FormatWarning, ParseError)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from fbacodec.bifs import nodetables as nt
-from fbacodec.bifs.scene import Node, SceneReplace
+from fbacodec.scene.model import Node, SceneReplace
 from fbacodec.models import FEATURE_POINTS, synthetic_body, synthetic_face
-from fbacodec.models.synthface import feature_points, ring_sphere
+from fbacodec.models.synthetic import feature_points, ring_sphere
 from fbacodec.tables import fap_by_name, faps
 
 

@@ -1,11 +1,11 @@
 """The BIFS command-stream codec (bifs.md §2-§4), bit-exact with GPAC.
 
 :class:`BifsDecoder` turns access units (one BIFSCommandFrame each) into
-:class:`~fbacodec.bifs.scene.AccessUnit` objects; :class:`BifsEncoder` does the reverse, making
+:class:`~fbacodec.scene.model.AccessUnit` objects; :class:`BifsEncoder` does the reverse, making
 MP4Box's encoder decisions (USE vs DEF, mask vs list, MF list vs vector, the FDP field order,
 node codes and version escapes, quantisation and QP scoping, the QP14 state), so that the same
 scene gives the same bytes as MP4Box.  :func:`encode_stream` / :func:`decode_stream` work on a
-whole :class:`~fbacodec.bifs.scene.BifsStream`.
+whole :class:`~fbacodec.scene.model.BifsStream`.
 
 Decoder state kept across access units: DEF'd nodes (by node ID, so that later commands and USEs
 resolve; a USE returns the *same* Node object), useNames, the global QP.  Reset per AU: the
@@ -72,7 +72,7 @@ from .coding import DEFAULT_MAX_DEPTH, MAX_ZERO_WIDTH_ELEMENTS, BifsStats
 from .config import config_for_stream, decode_bifs_config, encode_bifs_config
 from .decoder import BifsDecoder
 from .encoder import BifsEncoder
-from .scene import AccessUnit, BifsStream, SceneReplace
+from ..scene.model import AccessUnit, BifsStream, SceneReplace
 
 __all__ = ["BifsDecoder", "BifsEncoder", "BifsStats", "encode_stream", "decode_stream",
            "DEFAULT_MAX_DEPTH", "MAX_ZERO_WIDTH_ELEMENTS"]

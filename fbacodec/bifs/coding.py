@@ -12,7 +12,7 @@ from ..bits import bitsize
 from ..errors import UnsupportedError
 from . import quant as Q
 from .nodetables import FieldDef, node_code
-from .scene import BifsConfig, Node
+from ..scene.model import BifsConfig, Node
 
 __all__ = ["BifsStats", "DEFAULT_MAX_DEPTH", "MAX_ZERO_WIDTH_ELEMENTS"]
 
@@ -52,7 +52,7 @@ class BifsStats:
     fields: dict = dc_field(default_factory=dict)        # (node type, field) -> bits
     quantised_bits: int = 0
     raw_bits: int = 0
-    # filled by the decoder only (finer measurements for fbacodec.tools.bifs_stats):
+    # filled by the decoder only (finer measurements for fbacodec.scene.stats):
     # (AU index, node type, start bit, end bit) of every non-NULL SFNode (USE included), with
     # AU-relative bit offsets; AU index = ``access_units`` while that AU was decoded
     node_spans: list = dc_field(default_factory=list)

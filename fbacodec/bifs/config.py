@@ -4,7 +4,7 @@
   2 = BIFSv2Config).  Like GPAC it tolerates a DSI written in the other version: a command-stream
   config that does not end exactly at the end of the DSI (after byte padding) is re-parsed with the
   other version, and that version's semantics are used.
-* :func:`encode_bifs_config` writes a :class:`~fbacodec.bifs.scene.BifsConfig` (the version decides
+* :func:`encode_bifs_config` writes a :class:`~fbacodec.scene.model.BifsConfig` (the version decides
   the syntax; the OTI to signal is ``cfg.version``).
 * :func:`config_for_stream` makes MP4Box's choices for a scene: nodeIDbits = max(user value,
   bitsize(max node ID)) forced to at least 1; routeIDbits and protoIDbits recomputed from the scene;
@@ -17,7 +17,7 @@ from dataclasses import replace
 
 from ..bits import BitReader, BitWriter, bitsize
 from ..errors import BitstreamError, EncodeError
-from .scene import (BifsConfig, BifsStream, MultipleIndexedReplace, MultipleReplace, Node,
+from ..scene.model import (BifsConfig, BifsStream, MultipleIndexedReplace, MultipleReplace, Node,
                     RouteInsert, RouteReplace, SceneReplace)
 
 __all__ = ["decode_bifs_config", "encode_bifs_config", "config_for_stream", "iter_scene_nodes"]

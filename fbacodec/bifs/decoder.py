@@ -10,7 +10,7 @@ from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
                      _in_ndt, _is_local, _State)
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
-from .scene import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
+from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
                     MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
                     ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage)

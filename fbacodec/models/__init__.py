@@ -5,6 +5,6 @@ face mesh, feature points and deformation tables for every low-level FAP; BDP wi
 BodyDefTables) with the scene model only.  They serve the benchmark, the test vectors and tests.
 """
 
-from .synthface import FEATURE_POINTS, synthetic_body, synthetic_face
+from .synthetic import FEATURE_POINTS, synthetic_body, synthetic_face
 
 __all__ = ["FEATURE_POINTS", "synthetic_face", "synthetic_body"]

@@ -111,7 +111,7 @@ def _summary(values: list[int]) -> dict:
 
 def fba_stats(data: bytes, *, strict: bool = False) -> dict:
     """Decode ``data`` (a whole .fba file) and return the statistics dict described above."""
-    from ..fba import decode_fba      # tools layer over the syntax layer
+    from . import decode_fba      # tools layer over the syntax layer
     return stats_from_decoded(decode_fba(data, strict=strict), len(data))
 
 

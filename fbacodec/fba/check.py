@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..fba.quant import bap_steps, fap_steps
+from .quant import bap_steps, fap_steps
 
 
 def reconstruct(values: np.ndarray, steps) -> np.ndarray:

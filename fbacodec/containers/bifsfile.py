@@ -221,9 +221,9 @@ def read_nhnt(base_path):
 # --- whole streams -------------------------------------------------------------------------
 
 def write_bifs_stream(stream, **encode_opts) -> bytes:
-    """Encode a :class:`~fbacodec.bifs.scene.BifsStream` (``encode_stream`` options) into
+    """Encode a :class:`~fbacodec.scene.model.BifsStream` (``encode_stream`` options) into
     ``.bifs`` file bytes."""
-    from .codec import encode_stream
+    from ..bifs.codec import encode_stream
     dsi, oti, aus = encode_stream(stream, **encode_opts)
     return write_bifs_file(oti, dsi, stream.timescale,
                            [(au.time, data, au.is_rap)
@@ -231,7 +231,7 @@ def write_bifs_stream(stream, **encode_opts) -> bytes:
 
 
 def read_bifs_stream(data: bytes, **decode_opts):
-    """Decode ``.bifs`` file bytes into a :class:`~fbacodec.bifs.scene.BifsStream`."""
-    from .codec import decode_stream
+    """Decode ``.bifs`` file bytes into a :class:`~fbacodec.scene.model.BifsStream`."""
+    from ..bifs.codec import decode_stream
     oti, dsi, timescale, aus = read_bifs_file(data)
     return decode_stream(dsi, oti, aus, timescale=timescale, **decode_opts)

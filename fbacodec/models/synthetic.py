@@ -48,7 +48,7 @@ import math
 import numpy as np
 
 from ..bits import bitsize
-from ..bifs.scene import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
+from ..scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 from ..tables import bap_by_name, faps
 
 __all__ = ["FEATURE_POINTS", "synthetic_face", "synthetic_body", "feature_points",

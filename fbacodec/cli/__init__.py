@@ -15,7 +15,7 @@ What an input is, is decided in one place, :func:`detect_kind`: by extension (``
 ``.bap``, ``.fba``; ``.bt``, ``.bifs``, ``.nhnt`` for scenes), for ``.json`` by the top-level
 ``"format"`` key (``"fbacodec-frames"`` = animation frames, ``"fbacodec-scene"`` = a BIFS scene),
 and for stdin or an unknown extension by looking at the content.  FBA kinds go to the handlers
-below; scene kinds go to :mod:`fbacodec.tools.bifs_tool` (see :func:`_bifs_tool` for the
+below; scene kinds go to :mod:`fbacodec.scene.files` (see :func:`_bifs_tool` for the
 functions it must provide).
 
 The codecs do no I/O and print nothing; everything user-facing is here.
@@ -33,9 +33,9 @@ from pathlib import Path
 
 import click
 
-from . import __version__
-from .errors import FbaCodecError, FormatWarning
-from .fileio import atomic_output, read_input_bytes
+from .. import __version__
+from ..errors import FbaCodecError, FormatWarning
+from ..fileio import atomic_output, read_input_bytes
 
 # --------------------------------------------------------------------------------------------
 # errors and warnings
@@ -121,7 +121,7 @@ def _stdout_is_terminal() -> bool:
 # inputs: what kind of file is it (the one place that decides)
 # --------------------------------------------------------------------------------------------
 
-#: animation kinds handled by the FBA code, scene kinds by fbacodec.tools.bifs_tool
+#: animation kinds handled by the FBA code, scene kinds by fbacodec.scene.files
 FBA_KINDS = ("fap", "bap", "frames", "fba")
 SCENE_KINDS = ("bt", "scene", "bifs", "nhnt")
 KIND_NAMES = {
@@ -222,11 +222,11 @@ def read_input(path: str, forced: str | None = None, default: str | None = None)
 
 
 # --------------------------------------------------------------------------------------------
-# BIFS scenes: delegated to fbacodec.tools.bifs_tool
+# BIFS scenes: delegated to fbacodec.scene.files
 # --------------------------------------------------------------------------------------------
 
 def _bifs_tool(function: str):
-    """The scene handler ``function`` of :mod:`fbacodec.tools.bifs_tool`.
+    """The scene handler ``function`` of :mod:`fbacodec.scene.files`.
 
     Contract (the CLI does the argument parsing, the tool does the work; outputs must be
     written with :func:`fbacodec.fileio.atomic_output`):
@@ -237,15 +237,15 @@ def _bifs_tool(function: str):
     * ``cli_stats(inp: Input, as_json: bool) -> dict | str`` (a dict is printed as JSON).
     """
     try:
-        from .tools import bifs_tool
+        from ..scene import files as bifs_tool
     except ModuleNotFoundError as e:
         if e.name and e.name.endswith("bifs_tool"):
             raise CliError("BIFS scenes are not yet available in this version of fbacodec "
-                           "(fbacodec.tools.bifs_tool is missing)") from None
+                           "(fbacodec.scene.files is missing)") from None
         raise
     fn = getattr(bifs_tool, function, None)
     if fn is None:
-        raise CliError(f"BIFS scenes: fbacodec.tools.bifs_tool has no {function}() yet")
+        raise CliError(f"BIFS scenes: fbacodec.scene.files has no {function}() yet")
     return fn
 
 
@@ -255,24 +255,24 @@ def _bifs_tool(function: str):
 
 def _parse_animation(inp: Input):
     """An Animation from a .fap / .bap / frames JSON input."""
-    from .animation import Animation
-    from .formats import decode_text
+    from ..animation import Animation
+    from ..formats import decode_text
     text = decode_text(inp.data)
     if inp.kind == "fap":
-        from .formats.fapfile import parse_fap
+        from ..formats.fapfile import parse_fap
         return Animation(face=parse_fap(text, inp.name), info={"source": inp.name})
     if inp.kind == "bap":
-        from .formats.bapfile import parse_bap
+        from ..formats.bapfile import parse_bap
         return Animation(body=parse_bap(text, inp.name), info={"source": inp.name})
     if inp.kind == "frames":
-        from .formats.framesjson import parse_frames_json
+        from ..formats.framesjson import parse_frames_json
         return parse_frames_json(text, inp.name)
     raise CliError(f"{inp.name}: not an animation to encode (it is {KIND_NAMES[inp.kind]})")
 
 
 def _merge_animations(parts: list[tuple[Input, object]]):
     """One Animation from several inputs: at most one face and one body."""
-    from .animation import Animation
+    from ..animation import Animation
     face = body = None
     face_src = body_src = None
     info: dict = {}
@@ -295,7 +295,7 @@ def _merge_animations(parts: list[tuple[Input, object]]):
 
 
 def _encoder_options(**kw):
-    from .fba import FbaEncoderOptions
+    from ..fba import FbaEncoderOptions
     return FbaEncoderOptions(**kw)
 
 
@@ -452,7 +452,7 @@ def encode(ctx, inputs, bap_path, output, fap_quant, bap_quant, intra_period, kb
             raise CliError(f"{[i.name for i in ins if i.kind == 'fba'][0]}: already an FBA "
                            f"stream; 'fbacodec decode' turns it back into frames")
         anim = _merge_animations([(i, _parse_animation(i)) for i in ins])
-        from .fba import encode_fba
+        from ..fba import encode_fba
         opts = _encoder_options(fap_quant=fap_quant, bap_quant=bap_quant,
                                 intra_period=intra_period, kbps=kbps, ranges=ranges,
                                 skip=not no_skip, bap_step_table=bap_steps,
@@ -547,7 +547,7 @@ def decode(input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, b
             raise click.UsageError("--format bt is for scenes; an FBA stream decodes to "
                                    "fap, bap or json")
         _check_dialect(fmt, dialect)
-        from .fba import decode_fba
+        from ..fba import decode_fba
         anim = decode_fba(inp.data, strict=strict, bap_step_table=bap_steps).animation
         outputs = _decoded_outputs(anim, fmt, output, dialect, bap_out, fap_out, bap_dialect)
         _write_outputs(outputs)
@@ -578,8 +578,8 @@ def _check_dialect(fmt: str, dialect: str | None) -> None:
         return
     if fmt == "json":
         raise click.UsageError("--dialect applies to .fap and .bap outputs, not JSON")
-    from .formats.bapfile import BAP_DIALECTS
-    from .formats.fapfile import FAP_DIALECTS
+    from ..formats.bapfile import BAP_DIALECTS
+    from ..formats.fapfile import FAP_DIALECTS
     known = FAP_DIALECTS if fmt == "fap" else BAP_DIALECTS
     if dialect not in known:
         raise click.BadParameter(f"{dialect!r} is not a .{fmt} dialect; choose one of "
@@ -589,10 +589,10 @@ def _check_dialect(fmt: str, dialect: str | None) -> None:
 def _decoded_outputs(anim, fmt, output, dialect, bap_out, fap_out, bap_dialect):
     """[(path, text), ...]: the main output first, then the other track if it goes beside."""
     if fmt == "json":
-        from .formats.framesjson import write_frames_json
+        from ..formats.framesjson import write_frames_json
         return [(output, write_frames_json(anim))]
-    from .formats.bapfile import write_bap
-    from .formats.fapfile import write_fap
+    from ..formats.bapfile import write_bap
+    from ..formats.fapfile import write_fap
     main_track, other_track = (anim.face, anim.body) if fmt == "fap" else (anim.body, anim.face)
     if main_track is None:
         has = "body (BAPs)" if fmt == "fap" else "face (FAPs)"
@@ -654,11 +654,11 @@ def stats(input, as_json, plot_path, strict, input_format):
         if inp.kind != "fba":
             raise CliError(f"{inp.name}: not an FBA stream (it is {KIND_NAMES[inp.kind]}); "
                            f"encode it first ('fbacodec encode')")
-        from .tools.fba_stats import fba_stats, format_stats
+        from ..fba.stats import fba_stats, format_stats
         st = fba_stats(inp.data, strict=strict)
         png = None
         if plot_path is not None:
-            from .tools.plot import plot_bits_per_frame
+            from .plot import plot_bits_per_frame
             png = plot_bits_per_frame(st, title=f"{Path(inp.name).name}: {st['kbit_per_s']:.2f} "
                                                 f"kbit/s, {st['frames']} frames")
             _write_outputs([(plot_path, png)])
@@ -693,13 +693,13 @@ def demo(output_dir, seconds, fps, plot):
         out = Path(output_dir)
         if out.exists() and not out.is_dir():
             raise CliError(f"{output_dir}: exists and is not a directory")
-        from .demo import demo_animation
-        from .fba import decode_fba, encode_fba
-        from .formats.bapfile import write_bap
-        from .formats.fapfile import write_fap
-        from .formats.framesjson import write_frames_json
-        from .tools.fba_check import check_reconstruction
-        from .tools.fba_stats import format_stats, stats_from_decoded
+        from ..demo import demo_animation
+        from ..fba import decode_fba, encode_fba
+        from ..formats.bapfile import write_bap
+        from ..formats.fapfile import write_fap
+        from ..formats.framesjson import write_frames_json
+        from ..fba.check import check_reconstruction
+        from ..fba.stats import format_stats, stats_from_decoded
         anim = demo_animation(seconds=seconds, fps=fps)
         opts = _encoder_options()
         enc = encode_fba(anim, opts)
@@ -716,7 +716,7 @@ def demo(output_dir, seconds, fps, plot):
         if dec.animation.body is not None:
             files.append(("demo-decoded.bap", write_bap(dec.animation.body, "3.2")))
         if plot:
-            from .tools.plot import plot_bits_per_frame
+            from .plot import plot_bits_per_frame
             files.append(("demo-bits.png", plot_bits_per_frame(st, "fbacodec demo")))
         out.mkdir(parents=True, exist_ok=True)
         _write_outputs([(str(out / n), c) for n, c in files])

@@ -10,7 +10,7 @@ import io
 
 
 def plot_bits_per_frame(stats: dict, title: str | None = None) -> bytes:
-    """Render the per-plane bits of a :func:`fbacodec.tools.fba_stats.fba_stats` result as PNG.
+    """Render the per-plane bits of a :func:`fbacodec.fba.stats.fba_stats` result as PNG.
 
     x = time in seconds of the plane's first frame (frames counted with skips), y = bits of the
     plane, stacked as header / data / stuffing; intra planes get a marker and a vertical line.

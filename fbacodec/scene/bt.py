@@ -1,7 +1,7 @@
 """BT, the MPEG-4 BIFS text format that GPAC's MP4Box reads and dumps (bifs.md §8), and VRML97.
 
 :func:`read_bt` turns BT (or a ``#VRML V2.0 utf8`` file built from the same nodes) into the scene
-model of :mod:`fbacodec.bifs.scene`; :func:`write_bt` prints a scene back in MP4Box's dump style.
+model of :mod:`fbacodec.scene.model`; :func:`write_bt` prints a scene back in MP4Box's dump style.
 Field values are untyped text in BT: the node tables (:mod:`fbacodec.bifs.nodetables`) give each
 field its type, and the reader converts to the model's types (floats rounded to float32, as GPAC
 stores every scene float; SFTime stays float64).
@@ -62,8 +62,8 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 from ..errors import EncodeError, FormatWarning, ParseError
-from . import nodetables as nt
-from .scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
+from ..bifs import nodetables as nt
+from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,

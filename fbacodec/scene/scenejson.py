@@ -14,10 +14,10 @@ import math
 from typing import Any
 
 from ..errors import EncodeError, ParseError
-from . import nodetables as nt
+from ..bifs import nodetables as nt
 from .bt import format_float32, to_float32
 from .compare import diff, scenes_equal          # re-exported for convenience
-from .scene import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
+from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,

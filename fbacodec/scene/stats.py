@@ -38,7 +38,7 @@ from typing import Any, Iterable
 
 from ..bifs.codec import BifsDecoder, encode_stream
 from ..bifs.config import decode_bifs_config
-from ..bifs.scene import BifsStream
+from .model import BifsStream
 from ..errors import FbaCodecError
 
 __all__ = ["bifs_stats", "stats_from_collector", "format_bifs_stats", "check_groups",

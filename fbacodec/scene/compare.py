@@ -11,8 +11,8 @@ import dataclasses
 import math
 from typing import Any
 
-from . import nodetables as nt
-from .scene import BifsStream, Node, ODUrl, Route, SFImage
+from ..bifs import nodetables as nt
+from .model import BifsStream, Node, ODUrl, Route, SFImage
 
 __all__ = ["diff", "scenes_equal", "diff_nodes"]
 

@@ -15,7 +15,7 @@ Scene files, by extension:
   three files), ``.json`` or ``.bt``.  Every output is computed completely before anything is
   written, and written atomically (temporary file + rename): a failure leaves no output file, and
   the NHNT triple appears all together or not at all.
-* :func:`scene_stats` ``(path) -> dict``: :func:`fbacodec.tools.bifs_stats.bifs_stats` of a
+* :func:`scene_stats` ``(path) -> dict``: :func:`fbacodec.scene.stats.bifs_stats` of a
   ``.bifs``/``.nhnt`` file (a ``.bt``/``.json`` scene is encoded first, with the default options).
 * :func:`cli_encode`, :func:`cli_decode`, :func:`cli_stats`: the handlers ``fbacodec encode`` /
   ``decode`` / ``stats`` dispatch to for scene inputs (contract in ``fbacodec.cli._bifs_tool``).
@@ -34,14 +34,14 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from ..bifs.bt import read_bt, write_bt
+from .bt import read_bt, write_bt
 from ..bifs.codec import decode_stream, encode_stream
-from ..bifs.container import nhnt_bytes, parse_nhnt, read_bifs_file, write_bifs_file
-from ..bifs.scene import BifsConfig, BifsStream
-from ..bifs.scenejson import scene_from_json, scene_to_json
+from ..containers.bifsfile import nhnt_bytes, parse_nhnt, read_bifs_file, write_bifs_file
+from .model import BifsConfig, BifsStream
+from .scenejson import scene_from_json, scene_to_json
 from ..errors import FbaCodecError, ParseError
 from ..fileio import atomic_output
-from .bifs_stats import bifs_stats, format_bifs_stats
+from .stats import bifs_stats, format_bifs_stats
 
 __all__ = ["SCENE_EXTENSIONS", "scene_kind", "load_scene", "parse_scene", "encode_scene",
            "scene_output_files", "save_scene", "scene_stats", "stats_of_bytes",
@@ -318,7 +318,7 @@ def save_scene(stream: BifsStream, config: BifsConfig | None, path: str | os.Pat
 
 def stats_of_bytes(data: bytes, kind: str, name: str = "<input>", path: str | None = None, *,
                    gpac_compat: bool = False) -> dict:
-    """:func:`~fbacodec.tools.bifs_stats.bifs_stats` of scene file bytes (``bt``/``scene``
+    """:func:`~fbacodec.scene.stats.bifs_stats` of scene file bytes (``bt``/``scene``
     inputs are encoded first with the default options; ``total_bits`` is then the size of that
     ``.bifs``)."""
     if kind in ("bifs", "nhnt"):
@@ -335,7 +335,7 @@ def stats_of_bytes(data: bytes, kind: str, name: str = "<input>", path: str | No
 
 
 def scene_stats(path: str | os.PathLike, *, gpac_compat: bool = False) -> dict:
-    """Statistics of a scene file (see :mod:`fbacodec.tools.bifs_stats`); for ``.nhnt``,
+    """Statistics of a scene file (see :mod:`fbacodec.scene.stats`); for ``.nhnt``,
     ``total_bits`` counts the three files."""
     path = os.fspath(path)
     kind = scene_kind(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import hashlib
 import io
 import re
@@ -19,7 +20,7 @@ from fbacodec.errors import FormatWarning, ParseError
 from fbacodec.formats.fapfile import FAP_DIALECTS, parse_fap, read_fap, write_fap
 from fbacodec.tables import fap_by_name
 
-REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+REALDATA = SHARED / "realdata"
 FAP_DIR = REALDATA / "fap"
 needs_realdata = pytest.mark.skipif(not FAP_DIR.is_dir(),
                                     reason=f"shared real data not found at {FAP_DIR}")

@@ -3,11 +3,12 @@ quantised/raw bits and predictive fields, measured by the decoder itself."""
 
 from __future__ import annotations
 
+from paths import TESTVECTORS
 from pathlib import Path
 
 from fbacodec.bifs import BifsDecoder, decode_bifs_config, read_bifs_file
 
-VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "bifs"
+VECTORS = TESTVECTORS / "bifs"
 
 
 def _decode(name):

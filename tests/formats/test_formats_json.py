@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import json
 import warnings
 from pathlib import Path
@@ -17,7 +18,7 @@ from fbacodec.formats import (parse_frames_json, read_animation,
                               read_frames_json, rebase_frames, sniff_kind, write_animation,
                               write_bap, write_fap, write_frames_json)
 
-REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+REALDATA = SHARED / "realdata"
 needs_realdata = pytest.mark.skipif(not (REALDATA / "fap").is_dir(),
                                     reason=f"shared real data not found at {REALDATA}")
 REAL_FILES = ["fap/xface_anger.fap", "fap/vreng_eyes_v20.fap", "fap/greta_1-Welcome_1.fap",

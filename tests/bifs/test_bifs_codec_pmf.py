@@ -4,6 +4,7 @@ automatic predictive coding round-trips and follows the QP14 rule of bifs.md 5.1
 
 from __future__ import annotations
 
+from paths import SHARED
 import json
 from pathlib import Path
 
@@ -16,7 +17,6 @@ from fbacodec.bifs.config import decode_bifs_config, iter_scene_nodes
 from fbacodec.containers.bifsfile import read_nhnt
 from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 P = SHARED / "vectors" / "gpac-pmf"
 NAMES = ["pmf_fdp_small", "pmf_face_mesh", "pmf_body_2000"]
 need_vectors = pytest.mark.skipif(not P.is_dir(), reason=f"PMF vectors not found in {P}")

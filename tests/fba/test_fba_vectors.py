@@ -3,6 +3,7 @@ each stream decodes to its expected decode, and each source re-encodes to the sa
 
 from __future__ import annotations
 
+from paths import TESTVECTORS
 import json
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from fba_checks import _recon, bap_steps, check_track, fap_steps
 from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba
 from fbacodec.formats.framesjson import parse_frames_json
 
-VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "fba"
+VECTORS = TESTVECTORS / "fba"
 MANIFEST = json.loads((VECTORS / "manifest.json").read_text())["vectors"]
 
 

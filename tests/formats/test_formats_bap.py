@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import hashlib
 import re
 import warnings
@@ -17,7 +18,7 @@ from fbacodec.errors import EncodeError, FormatWarning, ParseError
 from fbacodec.formats.bapfile import BAP_DIALECTS, parse_bap, read_bap, write_bap
 from fbacodec.tables import bap_by_name
 
-REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+REALDATA = SHARED / "realdata"
 BAP_DIR = REALDATA / "bap"
 needs_realdata = pytest.mark.skipif(not BAP_DIR.is_dir(),
                                     reason=f"shared real data not found at {BAP_DIR}")

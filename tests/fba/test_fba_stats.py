@@ -6,6 +6,7 @@ decoder is exercised at the end and in tests/test_cli_fba.py.
 
 from __future__ import annotations
 
+from paths import ROOT
 import gzip
 import lzma
 import math
@@ -175,7 +176,7 @@ def test_compressed_bits():
 def test_bench_script_smoke():
     import importlib.util
     from pathlib import Path
-    repo = Path(__file__).resolve().parents[1]
+    repo = ROOT
     sweep = repo.parent / "shared" / "realdata" / "bap" / "vreng_sweep_bap101_v31.bap"
     if not sweep.exists():
         pytest.skip(f"{sweep} not found")

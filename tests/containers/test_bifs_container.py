@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import random
 import struct
 from pathlib import Path
@@ -16,7 +17,6 @@ from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldRepla
                                  SceneReplace)
 from fbacodec.errors import BitstreamError, EncodeError
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 VECTOR_BASES = sorted(p.with_suffix("") for d in ("gpac", "gpac-pmf")
                       for p in (SHARED / "vectors" / d).glob("*.nhnt"))
 

@@ -7,6 +7,7 @@ Reconstruction is checked with the FBA stream tests' own checker (tests/fba_chec
 
 from __future__ import annotations
 
+from paths import TESTVECTORS
 import json
 import random
 import struct
@@ -498,7 +499,7 @@ def test_no_binary_on_a_terminal(face_body, monkeypatch):
 
 # --- the project's FBA test vectors through the CLI ---------------------------------------------
 
-VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "fba"
+VECTORS = TESTVECTORS / "fba"
 
 
 def _vectors():

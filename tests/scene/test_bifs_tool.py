@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import json
 import os
 from pathlib import Path
@@ -22,7 +23,6 @@ from fbacodec.scene.stats import (DEFORMATION_NODES, check_groups, format_bifs_s
 from fbacodec.scene.files import (SceneFileError, cli_decode, cli_encode, cli_stats,
                                       load_scene, save_scene, scene_stats)
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 GPAC = SHARED / "vectors" / "gpac"
 needs_gpac = pytest.mark.skipif(not GPAC.is_dir(), reason="../shared/vectors/gpac not present")
 

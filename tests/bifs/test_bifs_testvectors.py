@@ -3,6 +3,7 @@ the manifest's options gives the same bytes (scripts/make_bifs_vectors.py writes
 
 from __future__ import annotations
 
+from paths import TESTVECTORS
 import hashlib
 import json
 from pathlib import Path
@@ -15,7 +16,7 @@ from fbacodec.scene.scenejson import scene_from_json, scene_to_json
 from fbacodec.scene.stats import bifs_stats
 from fbacodec.scene.files import encode_scene, parse_scene
 
-VECTORS = Path(__file__).resolve().parents[1] / "testvectors" / "bifs"
+VECTORS = TESTVECTORS / "bifs"
 MANIFEST = json.loads((VECTORS / "manifest.json").read_text()) if (VECTORS / "manifest.json"
                                                                       ).exists() else {}
 NAMES = sorted(k for k in MANIFEST if not k.startswith("_"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import ROOT, SHARED
 import copy
 import json
 import math
@@ -24,7 +25,6 @@ from fbacodec.errors import ParseError
 
 from bifs_scene_strategies import streams
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 GPAC = SHARED / "vectors" / "gpac"
 PMF = SHARED / "vectors" / "gpac-pmf"
 ALL_BT = sorted(GPAC.glob("*.bt")) + sorted(PMF.glob("*.bt"))
@@ -280,7 +280,7 @@ def test_random_mutations_give_parse_errors_only():
 
 
 def test_documented_example_is_what_the_code_does():
-    doc_md = (Path(__file__).resolve().parents[1] / "docs" / "scene-json.md").read_text()
+    doc_md = (ROOT / "docs" / "scene-json.md").read_text()
     example = doc_md.split("## Example", 1)[1]
     bt_text = example.split("```\n", 2)[1]
     json_text = example.split("```json\n", 1)[1].split("```", 1)[0]

@@ -9,6 +9,7 @@ cases are also run under tracemalloc and must stay below ``PEAK_BYTES``.
 
 from __future__ import annotations
 
+from paths import ROOT, SHARED
 import json
 import random
 import time
@@ -37,8 +38,6 @@ from fbacodec.fba import decode_fba, encode_fba
 from fbacodec.fba.syntax import read_plane_header
 from fbacodec.formats import parse_bap, parse_fap, parse_frames_json
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = ROOT.parent / "shared"
 GPAC = SHARED / "vectors" / "gpac"
 GPAC_PMF = SHARED / "vectors" / "gpac-pmf"
 REALDATA = SHARED / "realdata"

@@ -3,6 +3,7 @@ the look-ahead failure of §5.6, error cases, speed."""
 
 from __future__ import annotations
 
+from paths import SHARED
 import json
 import random
 import time
@@ -19,7 +20,6 @@ from fbacodec.bifs import quant as Q
 from fbacodec.bifs.predictive import (PmfContext, PmfSegment, decode_predictive_mf,
                                       encode_predictive_mf, lookahead_failures, padding_fix)
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 PMF = SHARED / "vectors" / "gpac-pmf"
 
 

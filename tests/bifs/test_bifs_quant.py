@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import json
 import math
 import struct
@@ -17,7 +18,6 @@ from fbacodec.bits import BitReader, BitWriter
 from fbacodec.errors import BitstreamError, EncodeError
 from fbacodec.bifs import quant as Q
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 PMF = SHARED / "vectors" / "gpac-pmf"
 GPAC = SHARED / "vectors" / "gpac"
 

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 from pathlib import Path
 
 import numpy as np
 
 from fbacodec.fba import quant as Qm
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 REALDATA = SHARED / "realdata"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import struct
 from pathlib import Path
 
@@ -20,7 +21,6 @@ from fbacodec.errors import ParseError
 
 from bifs_scene_strategies import streams
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 GPAC = SHARED / "vectors" / "gpac"
 PMF = SHARED / "vectors" / "gpac-pmf"
 

@@ -4,6 +4,7 @@ bifs.md §3.7."""
 
 from __future__ import annotations
 
+from paths import SHARED
 import math
 from pathlib import Path
 
@@ -19,7 +20,6 @@ from fbacodec.containers.bifsfile import nhnt_bytes, read_nhnt
 from fbacodec.scene.model import FieldReplace, NodeInsert, NodeReplace, SceneReplace
 from fbacodec.errors import EncodeError
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 V = SHARED / "vectors" / "gpac"
 pytestmark = pytest.mark.skipif(not V.is_dir(), reason=f"GPAC vectors not found in {V}")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from paths import SHARED
 import warnings
 from pathlib import Path
 
@@ -13,7 +14,7 @@ from hypothesis import strategies as st
 from fbacodec.errors import FormatWarning, ParseError
 from fbacodec.formats import parse_bap, parse_fap, read_animation
 
-REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+REALDATA = SHARED / "realdata"
 SAMPLES = [REALDATA / "fap" / "xface_test.fap", REALDATA / "fap" / "greta_1-Welcome_1.fap",
            REALDATA / "bap" / "vreng_sweep_bap101_v31.bap"]
 needs_realdata = pytest.mark.skipif(not all(p.is_file() for p in SAMPLES),

@@ -61,7 +61,10 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any, Iterable
 
+import numpy as np
+
 from ..errors import EncodeError, FormatWarning, ParseError
+from ..limits import LimitError, Limits, resolve
 from ..bifs import nodetables as nt
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -71,14 +74,15 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
 
 __all__ = ["BtDocument", "read_bt", "write_bt", "format_float32", "to_float32", "auto_name"]
 
-MAX_DEPTH = 200          # node nesting limit: deeper input is rejected instead of blowing the stack
+MAX_DEPTH = Limits.max_depth    # node nesting limit (default; ``limits.max_depth`` applies)
 INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
 
-_AUTO_NODE = re.compile(r"N(\d+)\Z")
-_AUTO_ROUTE = re.compile(r"R(\d+)\Z")
-_NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\Z")
+# at most 10 digits: a longer N<k> is an ordinary name (its ID could not fit nodeIDbits anyway)
+_AUTO_NODE = re.compile(r"N(\d{1,10})\Z")
+_AUTO_ROUTE = re.compile(r"R(\d{1,10})\Z")
+# atomic group: no backtracking (a long run of digits that fails to match stays linear)
+_NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?>\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\Z")
 _INT = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|\d+)\Z")
-_DELIMS = set(' \t\r\n\f\v,{}[]"#')
 _NAME = re.compile(r'[^\s\d+\-.,{}\[\]"#][^\s.,{}\[\]"#]*\Z')
 _RESERVED = {"DEF", "USE", "NULL", "TRUE", "FALSE", "true", "false", "ROUTE", "TO", "AT", "RAP",
              "BY", "IN", "REPLACE", "INSERT", "APPEND", "DELETE", "XDELETE", "GLOBALQP", "SCENE",
@@ -110,6 +114,76 @@ def format_float32(v: float) -> str:
     return "%.9g" % f        # not reached: 9 digits always identify a float32
 
 
+# Vectorised format_float32: the precision p that format_float32's loop would stop at, found for a
+# whole array at once.  For 1e-4 <= |f| < 1e10 the decimal rounding of a float32 f to p <= 9
+# digits is computed exactly in float64 / int64 (f * 10^n is exact for n <= 12; above 10^p, f is a
+# multiple of 2^-24 and the quotient is taken in integers), and the rounded decimal converts back
+# to the same double that float() of its "%.{p}g" text gives (one correctly rounded operation), so
+# the test "reads back to f" is the loop's own.  Other values (tiny, huge) take the loop.
+_DECADES = 10.0 ** np.arange(-4, 11)          # 1e-4 .. 1e10 (their comparisons with float32 are exact)
+_P10 = np.array([10 ** k for k in range(19)], dtype=np.int64)
+_G_PIECES = {sep: [f"%.{p}g{sep}" for p in range(10)] + [f"%s{sep}"] for sep in (" ", ", ", "")}
+
+
+def _float32_precisions(a: np.ndarray) -> np.ndarray:
+    """For float32 array ``a`` (finite): the precision format_float32 uses for each value, 0 where
+    the value needs the per-value loop."""
+    d = np.abs(a.astype(np.float64))
+    prec = np.zeros(len(a), np.int8)
+    prec[d == 0] = 1
+    x = np.searchsorted(_DECADES, d, side="right") - 5        # decimal exponent of d
+    todo = np.nonzero((d >= 1e-4) & (d < 1e10))[0]
+    target = np.abs(a)
+    for p in range(1, 10):
+        if not len(todo):
+            break
+        dv, xv = d[todo], x[todo]
+        n = p - 1 - xv                                         # digits after the point
+        val = np.empty(len(todo))
+        up = n >= 0
+        if up.any():                                           # |f| < 10^p: f * 10^n is exact
+            k = n[up]
+            q = np.rint(dv[up] * _P10[k].astype(np.float64))
+            val[up] = q / _P10[k].astype(np.float64)
+        down = ~up
+        if down.any():                                         # |f| >= 10^p >= 10: integers
+            k = -n[down]
+            num = (dv[down] * 16777216.0).astype(np.int64)     # exact: f is a multiple of 2^-24
+            den = _P10[k] << 24
+            q, r = np.divmod(num, den)
+            q += (2 * r > den) | ((2 * r == den) & (q % 2 == 1))
+            val[down] = (q * _P10[k]).astype(np.float64)
+        ok = val.astype(np.float32) == target[todo]
+        prec[todo[ok]] = p
+        todo = todo[~ok]
+    return prec
+
+
+def format_float32_array(values, sep: str = " ", group: int = 1, group_sep: str = ", ") -> str:
+    """``sep.join(format_float32(v) for v in values)`` for many values at once, the same text
+    (values grouped by ``group``, e.g. 3 for SFVec3f, and the groups joined by ``group_sep``)."""
+    a64 = np.asarray(values, dtype=np.float64).reshape(-1)
+    if not len(a64):
+        return ""
+    with np.errstate(over="ignore", invalid="ignore"):
+        a = a64.astype(np.float32)
+    bad = np.nonzero(~np.isfinite(a))[0]
+    if len(bad):
+        raise EncodeError(f"cannot write {float(a64[bad[0]])!r} as a BIFS float")
+    prec = _float32_precisions(a)
+    args = a.tolist()
+    for i in np.nonzero(prec == 0)[0].tolist():
+        args[i] = format_float32(args[i])
+        prec[i] = 10                                           # the "%s" piece
+    kind = np.zeros(len(a), np.int8)                           # 0: sep, 1: group_sep, 2: last
+    if group > 1:
+        kind[group - 1::group] = 1
+    kind[-1] = 2
+    table = np.array(_G_PIECES[sep] + _G_PIECES[group_sep] + _G_PIECES[""], dtype=object)
+    fmt = "".join(table[kind.astype(np.int64) * 11 + prec].tolist())
+    return fmt % tuple(args)
+
+
 def auto_name(node_id: int) -> str:
     """GPAC's dump name of a DEF'd node without a name: ``N<id-1>``."""
     return f"N{node_id - 1}"
@@ -128,134 +202,69 @@ class BtDocument:
 
 
 # --- tokenizer -------------------------------------------------------------------------------
+#
+# The scanner is lazy: the parser asks for the token at a text position, so the bulk of a scene,
+# the numbers of its MF fields, is never cut into Python tokens: an MF field of numbers is
+# validated by one regular expression and converted by numpy in one call (``mf_numbers``).
+# Line and column are computed from a token's position only when a message needs them.
 
-@dataclass(frozen=True)
+_SEPS = " \t\r\n\f\v,"                               # what separates tokens (commas included)
+_SKIP = re.compile(r"(?:[ \t\r\n\f\v,]+|#[^\n]*)*")
+_WORD_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#.]+')
+_NUMTOK_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#]+')  # a number runs to a delimiter ('.' too)
+_STRING_RE = re.compile(r'"([^"\\]*(?:\\.[^"\\]*)*)"', re.S)
+_UNESCAPE = re.compile(r"\\(.)", re.S)
+# the pre-pass stops at strings and comments (skipped; the ids pragma is a comment) and at DEF
+_TOKEN_BOUNDARY = frozenset(' \t\r\n\f\v,{}[]"#.')
+# an MF field of numbers, fast path: only these characters, then numpy parses the numbers; the
+# parse must use every character and give one number per token, else the token path decides
+_FLOAT_CHARS = re.compile(r"[0-9eE+\-. \t\r\n\f\v,]*+\Z")
+_INT_CHARS = re.compile(r"[0-9+\- \t\r\n\f\v,]*+\Z")
+_LONG_TOKEN = re.compile(r"[^ \t\r\n\f\v,]{12}")
+_SEP_LUT = np.zeros(256, bool)
+_SEP_LUT[np.frombuffer(_SEPS.encode(), np.uint8)] = True
+_MAX_INT_DIGITS = 40
+_FAST_MF = {"SFInt32", "SFFloat", "SFTime", *nt.NCOMP}           # longer integer literals are out of every range (and of int())
+
+
 class _Tok:
-    kind: str        # "word", "num", "str", "punct", "eof"
-    text: str        # word/number text, string value, punct char
-    line: int
-    col: int
+    __slots__ = ("kind", "text", "pos", "end")
+
+    def __init__(self, kind: str, text: str, pos: int, end: int):
+        self.kind = kind      # "word", "num", "str", "punct", "eof"
+        self.text = text      # word/number text, string value, punct char
+        self.pos = pos        # offset of the token in the text
+        self.end = end
 
     def describe(self) -> str:
         if self.kind == "eof":
             return "end of file"
         if self.kind == "str":
-            return f"string {self.text!r}"
+            return f"string {self.text[:60]!r}"
         if self.kind == "num":
-            return f"number {self.text}"
-        if self.kind == "punct":
-            return f"'{self.text}'"
-        return f"'{self.text}'"
-
-
-def _tokenize(text: str, source: str) -> tuple[list[_Tok], list[tuple[str, int, int]]]:
-    """Tokens, and the ``# fbacodec:ids`` pragma entries (name, id, line)."""
-    toks: list[_Tok] = []
-    pragmas: list[tuple[str, int, int]] = []
-    i, n = 0, len(text)
-    line, lstart = 1, 0
-    while i < n:
-        c = text[i]
-        if c == "\n":
-            line += 1
-            lstart = i + 1
-            i += 1
-            continue
-        if c in " \t\r\f\v,":
-            i += 1
-            continue
-        col = i - lstart + 1
-        if c == "#":
-            j = text.find("\n", i)
-            j = n if j < 0 else j
-            comment = text[i + 1:j].strip()
-            if comment.startswith("fbacodec:ids"):
-                for item in comment[len("fbacodec:ids"):].split():
-                    name, _, num = item.rpartition("=")
-                    if not name or not num.isdigit() or int(num) < 1:
-                        raise ParseError(f"bad fbacodec:ids entry {item!r}, expected NAME=ID",
-                                         source=source, line=line, column=col)
-                    pragmas.append((name, int(num), line))
-            i = j
-            continue
-        if c in "{}[].":
-            if c == "." and i + 1 < n and text[i + 1].isdigit():
-                pass        # a number like .5
-            else:
-                toks.append(_Tok("punct", c, line, col))
-                i += 1
-                continue
-        if c == '"':
-            j = i + 1
-            buf = []
-            sline, scol = line, col
-            while True:
-                if j >= n:
-                    raise ParseError("unterminated string", source=source, line=sline, column=scol)
-                d = text[j]
-                if d == "\\" and j + 1 < n:
-                    buf.append(text[j + 1])
-                    if text[j + 1] == "\n":
-                        line += 1
-                        lstart = j + 2
-                    j += 2
-                    continue
-                if d == '"':
-                    break
-                if d == "\n":
-                    line += 1
-                    lstart = j + 1
-                buf.append(d)
-                j += 1
-            toks.append(_Tok("str", "".join(buf), sline, scol))
-            i = j + 1
-            continue
-        if c in "+-0123456789.":
-            j = i
-            while j < n and text[j] not in _DELIMS:
-                j += 1
-            word = text[i:j]
-            if not _NUMBER.match(word):
-                raise ParseError(f"bad number {word!r}", source=source, line=line, column=col)
-            toks.append(_Tok("num", word, line, col))
-            i = j
-            continue
-        j = i
-        while j < n and text[j] not in _DELIMS and text[j] != ".":
-            j += 1
-        toks.append(_Tok("word", text[i:j], line, col))
-        i = j
-    toks.append(_Tok("eof", "", line, i - lstart + 1))
-    return toks, pragmas
+            return f"number {self.text[:60]}"
+        return f"'{self.text[:60]}'"
 
 
 # --- ID assignment ---------------------------------------------------------------------------
 
-def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int], dict[str, int]]:
+def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
+                err) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring)."""
-    node_names: list[_Tok] = []
-    route_names: list[_Tok] = []
-    for k, t in enumerate(toks[:-2]):
-        if t.kind == "word" and t.text == "DEF" and toks[k + 1].kind == "word":
-            nxt = toks[k + 2]
-            (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
-                toks[k + 1])
     fixed = {}
-    for name, num, line in pragmas:
+    for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
-            raise ParseError(f"fbacodec:ids gives {name} two IDs", source=source, line=line)
+            raise err(f"fbacodec:ids gives {name} two IDs", tok)
         fixed[name] = num
 
     def assign(names: list[_Tok], auto: re.Pattern, what: str) -> dict[str, int]:
         out: dict[str, int] = {}
         taken: dict[int, str] = {}
 
-        def take(name: str, num: int, tok: _Tok | None, pragma: bool = False) -> None:
+        def take(name: str, num: int, tok: _Tok, pragma: bool = False) -> None:
             # the pragma may give one ID to several names (a node replaced by a new DEF)
             if num in taken and taken[num] != name and not pragma:
-                raise ParseError(f"{what} names {taken[num]!r} and {name!r} both want ID {num}",
-                                 source=source, line=tok.line if tok else None,
-                                 column=tok.col if tok else None)
+                raise err(f"{what} names {taken[num]!r} and {name!r} both want ID {num}", tok)
             out[name] = num
             taken[num] = name
 
@@ -286,35 +295,138 @@ def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
 
 
 class _Parser:
-    def __init__(self, text: str, source: str):
+    def __init__(self, text: str, source: str, limits: Limits | None = None):
         self.source = source
-        self.toks, pragmas = _tokenize(text, source)
-        self.k = 0
-        self.node_ids, self.route_ids = _assign_ids(self.toks, pragmas, source)
+        self.text = text
+        self.n = len(text)
+        self.limits = resolve(limits)
+        self.pos = 0                                # where the next token not in buf starts
+        self.buf: list[_Tok] = []                   # look-ahead tokens, buf[0] the current one
         self.defined: dict[str, Node] = {}          # DEF name -> the current Node of that name
         self.scope: set[str] = set()                # names DEF'd in the current command
         self.depth = 0
+        self.nodes = 0
+        self.decoded = 0                            # bytes of MF numbers read (8 per number)
         self.max_route_id = 0
         self.vrml = False
         self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
+        self.node_ids, self.route_ids = self._prepass()
 
-    # token helpers
-    def peek(self, ahead: int = 0) -> _Tok:
-        return self.toks[min(self.k + ahead, len(self.toks) - 1)]
-
-    def next(self) -> _Tok:
-        t = self.toks[self.k]
-        if t.kind != "eof":
-            self.k += 1
-        return t
+    # positions and errors
+    def line_col(self, pos: int) -> tuple[int, int]:
+        return self.text.count("\n", 0, pos) + 1, pos - self.text.rfind("\n", 0, pos)
 
     def error(self, msg: str, tok: _Tok | None = None) -> ParseError:
         tok = tok or self.peek()
-        return ParseError(msg, source=self.source, line=tok.line, column=tok.col)
+        line, col = self.line_col(tok.pos)
+        return ParseError(msg, source=self.source, line=line, column=col)
+
+    def limit(self, name: str, value: int, what: str, tok: _Tok | None = None) -> LimitError:
+        tok = tok or self.peek()
+        line, col = self.line_col(tok.pos)
+        return LimitError(name, value, getattr(self.limits, name), what,
+                          source=self.source, line=line, column=col)
 
     def expected(self, what: str, tok: _Tok | None = None) -> ParseError:
         tok = tok or self.peek()
         return self.error(f"expected {what}, found {tok.describe()}", tok)
+
+    # the scanner
+    def scan(self, pos: int) -> _Tok:
+        """The token at or after text position ``pos`` (separators and comments skipped)."""
+        text = self.text
+        pos = _SKIP.match(text, pos).end()
+        if pos >= self.n:
+            return _Tok("eof", "", self.n, self.n)
+        c = text[pos]
+        if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
+            return _Tok("punct", c, pos, pos + 1)
+        if c == '"':
+            m = _STRING_RE.match(text, pos)
+            if m is None:
+                raise self.error("unterminated string", _Tok("str", "", pos, pos))
+            body = m.group(1)
+            if len(body) > self.limits.max_string_length:
+                raise self.limit("max_string_length", len(body), "string length",
+                                 _Tok("str", "", pos, pos))
+            return _Tok("str", _UNESCAPE.sub(r"\1", body) if "\\" in body else body, pos, m.end())
+        m = (_NUMTOK_RE if c in "+-0123456789." else _WORD_RE).match(text, pos)
+        word = m.group()
+        if len(word) > self.limits.max_string_length:
+            raise self.limit("max_string_length", len(word), "token length",
+                             _Tok("word", "", pos, pos))
+        if c in "+-0123456789.":
+            if not _NUMBER.match(word):
+                raise self.error(f"bad number {word[:60]!r}", _Tok("num", word, pos, pos))
+            return _Tok("num", word, pos, m.end())
+        return _Tok("word", word, pos, m.end())
+
+    def _prepass(self) -> tuple[dict[str, int], dict[str, int]]:
+        """DEF names in text order (node and route IDs depend on all of them, so they are found
+        first, by one regular-expression pass over the text) and the ids pragma."""
+        node_names: list[_Tok] = []
+        route_names: list[_Tok] = []
+        pragmas: list[tuple[str, int, _Tok]] = []
+        distinct: set[str] = set()
+        text, n, pos = self.text, self.n, 0
+        ahead = {'"': -1, "#": -1, "DEF": -1}    # next occurrence of each (str.find: memchr fast)
+        while True:
+            for key, at in ahead.items():
+                if at < pos:
+                    at = text.find(key, pos)
+                    ahead[key] = n if at < 0 else at
+            i = min(ahead.values())
+            if i >= n:
+                break
+            if text[i] == '"':
+                sm = _STRING_RE.match(text, i)
+                if sm is None:
+                    raise self.error("unterminated string", _Tok("str", "", i, i))
+                pos = sm.end()
+                continue
+            if text[i] == "#":
+                j = text.find("\n", i)
+                pos = n if j < 0 else j
+                comment = text[i + 1:pos].strip()
+                if comment.startswith("fbacodec:ids"):
+                    tok = _Tok("word", "#", i, i)
+                    for item in comment[len("fbacodec:ids"):].split():
+                        name, _, num = item.rpartition("=")
+                        if not name or not re.fullmatch(r"[0-9]{1,10}", num) or \
+                                not 1 <= int(num) <= INT32_MAX:
+                            raise self.error(f"bad fbacodec:ids entry {item[:60]!r}, expected "
+                                             f"NAME=ID", tok)
+                        pragmas.append((name, int(num), tok))
+                continue
+            pos = i + 3
+            if (i and text[i - 1] not in _TOKEN_BOUNDARY) or (pos < n and
+                                                              text[pos] not in _TOKEN_BOUNDARY):
+                continue                    # part of a longer word
+            name = self.scan(pos)
+            if name.kind != "word":
+                continue
+            nxt = self.scan(name.end)
+            (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
+                name)
+            if name.text not in distinct:
+                distinct.add(name.text)
+                if len(distinct) > self.limits.max_def_names:
+                    raise self.limit("max_def_names", len(distinct), "DEF names", name)
+        return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok))
+
+    # token helpers
+    def peek(self, ahead: int = 0) -> _Tok:
+        buf = self.buf
+        while len(buf) <= ahead:
+            buf.append(self.scan(buf[-1].end if buf else self.pos))
+        return buf[ahead]
+
+    def next(self) -> _Tok:
+        t = self.peek()
+        if t.kind != "eof":
+            self.buf.pop(0)
+            self.pos = t.end
+        return t
 
     def is_word(self, text: str, ahead: int = 0) -> bool:
         t = self.peek(ahead)
@@ -341,13 +453,21 @@ class _Parser:
         return self.next()
 
     # numbers
+    def int_text(self, t: _Tok) -> int:
+        """The integer of a token matching ``_INT`` (decimal or 0x hex, signed)."""
+        body = t.text.lstrip("+-")
+        if len(body) > _MAX_INT_DIGITS:       # int() refuses > 4300 digits; nothing needs 40
+            raise self.error(f"integer {t.text[:20]}... ({len(body)} digits) is out of range", t)
+        v = int(body, 16) if body[:2].lower() == "0x" else int(body)
+        return -v if t.text.startswith("-") else v
+
     def number(self, what: str) -> float:
         t = self.peek()
         if t.kind != "num":
             raise self.expected(f"a number ({what})")
         self.next()
         if _INT.match(t.text) and "x" in t.text.lower():
-            return float(_parse_int_text(t.text))
+            return float(self.int_text(t))
         return float(t.text)             # keeps the sign of "-0"
 
     def float32(self, what: str) -> float:
@@ -363,7 +483,7 @@ class _Parser:
         if t.kind != "num" or not _INT.match(t.text):
             raise self.expected(f"an integer ({what})")
         self.next()
-        v = _parse_int_text(t.text)
+        v = self.int_text(t)
         if t.text.lstrip("+-").lower().startswith("0x") and 0 <= v <= 0xFFFFFFFF:
             v = v - (1 << 32) if v > INT32_MAX else v
         if not INT32_MIN <= v <= INT32_MAX:
@@ -417,7 +537,10 @@ class _Parser:
         if not consumed:
             self.next()
         if not re.fullmatch(r"\d+", text.strip()):
-            raise self.error(f"bad object descriptor ID {text!r} ({what})", tok)
+            raise self.error(f"bad object descriptor ID {text[:60]!r} ({what})", tok)
+        if len(text.strip()) > 10:
+            raise self.error(f"object descriptor ID {text.strip()[:20]}... does not fit 10 bits "
+                             f"({what})", tok)
         v = int(text)
         if v > 1023:
             raise self.error(f"object descriptor ID {v} does not fit 10 bits ({what})", tok)
@@ -431,9 +554,12 @@ class _Parser:
         if not (0 <= w < 4096 and 0 <= h < 4096 and 1 <= c <= 4):
             raise self.error(f"bad SFImage size {w} x {h} x {c} (width, height < 4096, 1..4 "
                              f"components) ({what})", t0)
-        if w * h > len(self.toks) - self.k:
+        if w * h > self.limits.max_mf_values:
+            raise self.limit("max_mf_values", w * h, f"SFImage pixels ({what})", t0)
+        if w * h > (self.n - self.peek().pos + 1) // 2:     # a pixel takes 2 characters or more
             raise self.error(f"SFImage {w} x {h} needs {w * h} pixels, the file has fewer "
                              f"values left ({what})", t0)
+        self.count_decoded(w * h * c, t0)
         out = bytearray()
         limit = 1 << (8 * c)
         for p in range(w * h):
@@ -441,11 +567,69 @@ class _Parser:
             if t.kind != "num" or not _INT.match(t.text):
                 raise self.expected(f"pixel {p + 1} of {w * h} ({what})")
             self.next()
-            v = _parse_int_text(t.text)
+            v = self.int_text(t)
             if not 0 <= v < limit:
                 raise self.error(f"pixel value {t.text} does not fit {c} components ({what})", t)
             out += v.to_bytes(c, "big")
         return SFImage(w, h, c, bytes(out))
+
+    def count_decoded(self, nbytes: int, tok: _Tok) -> None:
+        self.decoded += nbytes
+        if self.decoded > self.limits.max_decoded_bytes:
+            raise self.limit("max_decoded_bytes", self.decoded, "bytes of field values", tok)
+
+    def mf_numbers(self, sft: str, open_tok: _Tok, what: str) -> list | None:
+        """A whole MF field of numbers after its '[' in one pass (validated by one regular
+        expression, converted by numpy), or None when the field needs the token-by-token path
+        (hex integers, comments, an error to report with its position, ...)."""
+        start = open_tok.end
+        end = self.text.find("]", start)
+        if end < 0:
+            return None
+        seg = self.text[start:end]
+        is_int = sft == "SFInt32"
+        if not (_INT_CHARS if is_int else _FLOAT_CHARS).match(seg):
+            return None
+        ncomp = nt.NCOMP.get(sft, 1)
+        sep = _SEP_LUT[np.frombuffer(seg.encode("ascii"), np.uint8)]
+        first = ~sep                                   # the first character of each token
+        first[1:] &= sep[:-1]
+        ntok = int(np.count_nonzero(first))
+        del first
+        if ntok % ncomp:
+            return None
+        if ntok // ncomp > self.limits.max_mf_values:     # before the numbers are allocated
+            raise self.limit("max_mf_values", ntok // ncomp, f"values of {what}", open_tok)
+        self.count_decoded(8 * ntok, open_tok)
+        del sep
+        if is_int and _LONG_TOKEN.search(seg):        # at most a sign and 10 digits a token
+            return None
+        if not ntok:
+            arr = np.zeros(0, np.int64 if is_int else np.float64)
+        else:
+            try:
+                arr = np.fromstring(seg.replace(",", " ") if "," in seg else seg,
+                                    dtype=np.int64 if is_int else np.float64, sep=" ")
+            except ValueError:                        # a malformed token: reported below
+                return None
+        if arr.size != ntok:
+            return None
+        if is_int:
+            if arr.size and (arr.min() < INT32_MIN or arr.max() > INT32_MAX):
+                return None
+            out = arr.tolist()
+        elif sft == "SFTime":
+            out = arr.tolist()
+        else:
+            with np.errstate(over="ignore"):
+                f = arr.astype(np.float32)
+            if not np.isfinite(f).all():
+                return None                 # float32 overflow: reported with its token below
+            out = f.tolist() if ncomp == 1 else list(map(tuple, f.reshape(-1, ncomp).tolist()))
+        self.buf.clear()
+        self.pos = end
+        self.next()                         # the ']'
+        return out
 
     def mf_value(self, ftype: str, what: str, ndt: str | None = None) -> list:
         sft = nt.sf_type(ftype)
@@ -454,12 +638,21 @@ class _Parser:
                 node = self.sf_node(ndt, what)
                 return [] if node is None else [node]
             return [self.sf_value(sft, what, ndt)]
-        self.next()
+        open_tok = self.next()
+        if sft in _FAST_MF:
+            out = self.mf_numbers(sft, open_tok, what)
+            if out is not None:
+                return out
         out = []
+        ncomp = nt.NCOMP.get(sft, 1)
         while not self.is_punct("]"):
             if self.peek().kind == "eof":
                 raise self.expected(f"']' closing {what}")
             i = len(out)
+            if i >= self.limits.max_mf_values:
+                raise self.limit("max_mf_values", i + 1, f"values of {what}")
+            if sft in _FAST_MF:
+                self.count_decoded(8 * ncomp, self.peek())
             if ftype == "MFNode":
                 node = self.sf_node(ndt, f"{what}[{i}]", allow_null=False)
                 out.append(node)
@@ -518,9 +711,12 @@ class _Parser:
             node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+        self.nodes += 1
+        if self.nodes > self.limits.max_nodes:
+            raise self.limit("max_nodes", self.nodes, "nodes", t)
         self.depth += 1
-        if self.depth > MAX_DEPTH:
-            raise self.error(f"nodes nested deeper than {MAX_DEPTH}", t)
+        if self.depth > self.limits.max_depth:
+            raise self.limit("max_depth", self.depth, "nodes nested deeper than max_depth", t)
         self.expect_punct("{", f"after node type {t.text}")
         while True:
             ft = self.peek()
@@ -714,9 +910,11 @@ class _Parser:
         if t.kind != "num" or not _INT.match(t.text):
             raise self.expected("an integer time after AT")
         self.next()
-        time = _parse_int_text(t.text)
+        time = self.int_text(t)
         if time < 0:
             raise self.error("negative AT time", t)
+        if time >= 1 << 63:
+            raise self.error(f"AT time {t.text} does not fit 63 bits", t)
         if self.is_word("IN"):
             raise self.error("AT ... IN <stream> (several streams) is not supported")
         self.expect_punct("{", "opening the AT block")
@@ -880,8 +1078,8 @@ class _Parser:
     # descriptors (IOD)
     def descriptor_body(self, dtype: str) -> dict:
         self.depth += 1
-        if self.depth > MAX_DEPTH:
-            raise self.error("descriptors nested too deep")
+        if self.depth > self.limits.max_depth:
+            raise self.limit("max_depth", self.depth, "descriptors nested deeper than max_depth")
         self.expect_punct("{", f"after {dtype}")
         out: dict[str, Any] = {"_type": dtype}
         while not self.is_punct("}"):
@@ -895,7 +1093,7 @@ class _Parser:
         t = self.peek()
         if t.kind == "num":
             self.next()
-            return _parse_int_text(t.text) if _INT.match(t.text) else float(t.text)
+            return self.int_text(t) if _INT.match(t.text) else float(t.text)
         if t.kind == "str":
             self.next()
             return t.text
@@ -918,13 +1116,6 @@ class _Parser:
             self.next()
             return t.text
         raise self.expected(f"a value for {key}")
-
-
-def _parse_int_text(s: str) -> int:
-    neg = s.startswith("-")
-    body = s.lstrip("+-")
-    v = int(body, 16) if body[:2].lower() == "0x" else int(body)
-    return -v if neg else v
 
 
 def _field_of(nd: nt.NodeDef, name: str) -> nt.FieldDef | None:
@@ -972,7 +1163,7 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
             v = bool(v)
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
             raise p.error(f"BIFSConfig {key}: expected {kind.__name__}, found {v!r}",
-                          p.toks[0])
+                          p.scan(0))
         return v
 
     cfg = BifsConfig(
@@ -988,15 +1179,17 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
         pixel_height=get("pixelHeight", 0, int),
     )
     if not 0 <= cfg.node_id_bits <= 31:
-        raise p.error(f"nodeIDbits {cfg.node_id_bits} does not fit 5 bits", p.toks[0])
+        raise p.error(f"nodeIDbits {cfg.node_id_bits} does not fit 5 bits", p.scan(0))
     return cfg
 
 
-def read_bt(text: str, source: str = "<bt>") -> BtDocument:
-    """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError."""
+def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None) -> BtDocument:
+    """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
+    beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
+    limits = resolve(limits)
     if text.startswith("\ufeff"):
         text = text[1:]
-    p = _Parser(text, source)
+    p = _Parser(text, source, limits)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()
@@ -1148,7 +1341,28 @@ def sf_text(ftype: str, v: Any) -> str:
 
 def mf_text(sftype: str, values: Iterable) -> str:
     sep = ", " if sftype in nt.NCOMP and nt.NCOMP[sftype] > 1 or sftype == "SFImage" else " "
+    if sftype in _FAST_MF and sftype != "SFTime" and values is not None:
+        text = _mf_numbers_text(sftype, values, sep)
+        if text is not None:
+            return "[" + text + "]"
     return "[" + sep.join(sf_text(sftype, v) for v in values) + "]"
+
+
+def _mf_numbers_text(sftype: str, values, sep: str) -> str | None:
+    """The text of an MFInt32 / MFFloat / MFVec field in one vectorised pass, or None when the
+    values are not a plain rectangle of numbers (the per-value path then reports the problem)."""
+    ncomp = nt.NCOMP.get(sftype, 1)
+    try:
+        if sftype == "SFInt32":
+            if not all(type(v) is int for v in values):        # bools, floats: per value
+                return None
+            return " ".join(map(str, values))
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if arr.shape != ((len(arr),) if ncomp == 1 else (len(arr), ncomp)):
+        return None
+    return format_float32_array(arr, " ", ncomp, sep)
 
 
 def _quote(s: str) -> str:

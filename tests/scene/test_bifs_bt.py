@@ -10,6 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from fbacodec.scene import bt
+from fbacodec.limits import LimitError
 from fbacodec.scene.bt import format_float32, read_bt, write_bt
 from fbacodec.scene.compare import diff
 from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
@@ -458,10 +459,12 @@ def test_malformed(text, line, col, msg):
     assert str(e).startswith(f"bad.bt:{line}:{col}: ")
 
 
-def test_deep_nesting_is_a_parse_error():
+def test_deep_nesting_is_a_limit_error():
     text = "Group { children [ " * 400 + "] }" * 400
-    with pytest.raises(ParseError, match="nested deeper than 200"):
+    with pytest.raises(LimitError, match="nested deeper than max_depth: 201 exceeds the limit "
+                                         "max_depth = 200") as e:
         read_bt(text)
+    assert (e.value.line, e.value.column) == (1, 1 + 19 * 200)
 
 
 def test_truncations_never_crash():

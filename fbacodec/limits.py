@@ -76,6 +76,7 @@ class LimitError(FbaCodecError):
         self.limit = limit
         self.value = value
         self.bound = bound
+        self.what = what
         self.source = source
         self.line = line
         self.column = column
@@ -86,8 +87,9 @@ class LimitError(FbaCodecError):
             where += f":{line}" + (f":{column}" if column is not None else "")
         if pos is not None:
             where += (", " if where else "") + f"bit {pos}"
-        if path:
-            where += (": " if where else "") + path
+        if path:                    # a JSON path 200 levels deep: its ends say enough
+            shown = path if len(path) <= 160 else path[:70] + " ... " + path[-70:]
+            where += (": " if where else "") + shown
         what = what or limit.replace("max_", "").replace("_", " ")
         text = (f"{what}: {value:,} exceeds the limit {limit} = {bound:,} (raise it with "
                 f"Limits({limit}=...) or the CLI's --limit {limit}=N)")

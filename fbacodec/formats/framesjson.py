@@ -49,13 +49,16 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import warnings
+from itertools import chain
 
 import numpy as np
 
 from ..animation import EXPRESSION_FIELDS, VISEME_FIELDS, Animation, BapTrack, FapTrack
 from ..errors import FormatWarning, ParseError
 from ..fileio import read_input_bytes
+from ..limits import LimitError, Limits, resolve
 from ..tables import NUM_BAPS, NUM_FAPS, bap_by_name, baps, fap_by_name, faps
 from ._asciiframes import decode_text
 
@@ -103,26 +106,12 @@ def _frame_rate(ctx: _Ctx, v, path: str) -> float:
     return float(v)
 
 
-def _frames(ctx: _Ctx, track: dict, path: str) -> list:
-    frames = track.get("frames")
-    if not isinstance(frames, list):
-        raise ctx.error(f"{path}.frames", "expected a list of frames")
-    return frames
-
-
-def _frame_numbers(ctx: _Ctx, frames: list, path: str, frame_keys: tuple[str, ...]):
-    out, prev = [], None
-    for i, fr in enumerate(frames):
-        p = f"{path}.frames[{i}]"
-        ctx.obj(fr, p, frame_keys)
-        fn = ctx.integer(fr["frame"], f"{p}.frame", 0) if "frame" in fr else \
-            (0 if prev is None else prev + 1)
-        if prev is not None and fn <= prev:
-            raise ctx.error(f"{p}.frame", f"frame number {fn} is not greater than the previous "
-                                          f"frame number {prev} (frame numbers must increase)")
-        out.append(fn)
-        prev = fn
-    return np.array(out, np.int64)
+def _frame_number(ctx: _Ctx, v, path: str) -> int:
+    """A frame number: a non-negative integer (an integral float such as 3.0 is taken as 3; a
+    fraction is an error, not rounded: frame numbers count frames)."""
+    if isinstance(v, float) and math.isfinite(v) and not v.is_integer():
+        raise ctx.error(path, f"frame number {v!r} is not an integer")
+    return ctx.integer(v, path, 0)
 
 
 def _named(ctx: _Ctx, d, path: str, by_name: dict, what: str, reserved: dict[str, str]):
@@ -143,83 +132,354 @@ def _sub(ctx: _Ctx, d, path: str, fields: tuple[str, ...]) -> list[int]:
     return [ctx.integer(d.get(k, 0), f"{path}.{k}") for k in fields]
 
 
-def _track_head(ctx: _Ctx, track, rate, path: str, frame_keys: tuple[str, ...]):
-    """What a face and a body track share: their keys, frame rate (the track's, else the
-    top-level ``rate``), frames and frame numbers -> ``(rate, frames, frame_numbers)``."""
-    ctx.obj(track, path, ("name", "frame_rate", "frames"))
-    if "frame_rate" in track:
-        rate = _frame_rate(ctx, track["frame_rate"], f"{path}.frame_rate")
-    if rate is None:
-        raise ctx.error(path, "no frame_rate (give one at the top level or in the track)")
-    frames = _frames(ctx, track, path)
-    return rate, frames, _frame_numbers(ctx, frames, path, frame_keys)
+_FACE_KEYS = ("frame", "faps", "viseme", "expression")
+_BODY_KEYS = ("frame", "baps")
+_RESERVED_FAPS = {"viseme": "FAP 1 goes in the frame's \"viseme\" object, not in \"faps\"",
+                  "expression": "FAP 2 goes in the frame's \"expression\" object, not in \"faps\""}
+_CHUNK = 4096              # frames decoded to Python objects at a time (bounded memory)
+_BLOCK_CHARS = 1 << 18     # text decoded by one json.loads call (frames JSON of 256 KB)
+_EMPTY: dict = {}
+_MISSING = object()
 
 
-def _face(ctx: _Ctx, face, rate, path: str = "$.face") -> FapTrack:
-    rate, frames, fn = _track_head(ctx, face, rate, path, ("frame", "faps", "viseme", "expression"))
-    n = len(frames)
-    t = FapTrack(rate, fn, np.zeros((n, NUM_FAPS), bool), np.zeros((n, NUM_FAPS), np.int64),
-                 np.zeros((n, 4), np.int64), np.zeros((n, 6), np.int64), _name(ctx, face, path))
-    reserved = {"viseme": "FAP 1 goes in the frame's \"viseme\" object, not in \"faps\"",
-                "expression": "FAP 2 goes in the frame's \"expression\" object, not in \"faps\""}
-    for i, fr in enumerate(frames):
-        p = f"{path}.frames[{i}]"
-        for info, v in _named(ctx, fr.get("faps", {}), f"{p}.faps", fap_by_name(), "FAP", reserved):
-            t.mask[i, info.fap - 1] = True
-            t.values[i, info.fap - 1] = v
-        if "viseme" in fr:
-            t.mask[i, 0] = True
-            t.viseme[i] = _sub(ctx, fr["viseme"], f"{p}.viseme", VISEME_FIELDS)
-        if "expression" in fr:
-            t.mask[i, 1] = True
-            t.expression[i] = _sub(ctx, fr["expression"], f"{p}.expression", EXPRESSION_FIELDS)
-    return t
+class _Track:
+    """One track read frame by frame: frame numbers and the transmitted values as sparse
+    (row, column, value) arrays, turned into the dense track arrays only at the end, after the
+    number of frames is known and checked against the limits."""
+
+    def __init__(self, ctx: _Ctx, limits: Limits, path: str, face: bool):
+        self.ctx, self.limits, self.path, self.face = ctx, limits, path, face
+        self.keys = _FACE_KEYS if face else _BODY_KEYS
+        self.pname = "faps" if face else "baps"
+        by_name = fap_by_name() if face else bap_by_name()
+        self.by_name = by_name
+        # name -> column; FAP 1 and 2 have their own objects, their names are not columns
+        self.column = {name: (i.fap if face else i.bap) - 1 for name, i in by_name.items()
+                       if not (face and name in _RESERVED_FAPS)}
+        self.n = 0
+        self.prev = None
+        self.numbers: list[np.ndarray] = []
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+        self.subs: dict[str, tuple[list[int], list[list[int]]]] = {"viseme": ([], []),
+                                                                   "expression": ([], [])}
+        self.name = ""
+        self.rate = None
+        self.given: set[str] = set()
+
+    def add(self, chunk: list) -> None:
+        """Frames ``self.n ..`` of the track (decoded JSON values)."""
+        ctx, i0, path = self.ctx, self.n, self.path
+        keys = set()
+        if all(type(fr) is dict for fr in chunk):
+            keys = set(chain.from_iterable(chunk))
+        if not keys <= set(self.keys) or not all(type(fr) is dict for fr in chunk):
+            for j, fr in enumerate(chunk):           # the first bad frame, with its path
+                ctx.obj(fr, f"{path}.frames[{i0 + j}]", self.keys)
+        numbers = []
+        prev = self.prev
+        for j, fr in enumerate(chunk):
+            v = fr.get("frame", _MISSING)
+            if v is _MISSING:
+                fn = 0 if prev is None else prev + 1
+            elif type(v) is int and 0 <= v < _MAX_ABS:
+                fn = v
+            else:
+                fn = _frame_number(ctx, v, f"{path}.frames[{i0 + j}].frame")
+            if prev is not None and fn <= prev:
+                raise ctx.error(f"{path}.frames[{i0 + j}].frame",
+                                f"frame number {fn} is not greater than the previous frame "
+                                f"number {prev} (frame numbers must increase)")
+            numbers.append(fn)
+            prev = fn
+        self.prev = prev
+        self.numbers.append(np.array(numbers, np.int64))
+        pname = self.pname
+        if pname in keys:
+            self._values([fr.get(pname, _EMPTY) for fr in chunk], i0)
+        for sub, fields in (("viseme", VISEME_FIELDS), ("expression", EXPRESSION_FIELDS)):
+            if sub in keys:
+                rows, vals = self.subs[sub]
+                for j, fr in enumerate(chunk):
+                    if sub in fr:
+                        rows.append(i0 + j)
+                        vals.append(_sub(ctx, fr[sub], f"{path}.frames[{i0 + j}].{sub}", fields))
+        self.n += len(chunk)
+
+    def _values(self, dicts: list, i0: int) -> None:
+        """The parameter objects of a chunk: vectorised when every value is a plain integer of
+        a known name, else value by value (errors with their path, fractions rounded)."""
+        if all(type(d) is dict for d in dicts):
+            counts = np.fromiter(map(len, dicts), np.int64, len(dicts))
+            total = int(counts.sum())
+            try:                             # an unknown name gives None: TypeError
+                cols = np.fromiter(map(self.column.__getitem__, chain.from_iterable(dicts)),
+                                   np.int16, total)
+            except (KeyError, TypeError):
+                cols = None
+            if cols is not None and set(map(type, chain.from_iterable(
+                    map(dict.values, dicts)))) <= {int}:
+                try:
+                    v = np.fromiter(chain.from_iterable(map(dict.values, dicts)), np.int64, total)
+                except OverflowError:
+                    v = None
+                if v is not None and not (total and np.abs(v).max() >= _MAX_ABS):
+                    self.rows.append(np.repeat(np.arange(i0, i0 + len(dicts), dtype=np.int64),
+                                               counts))
+                    self.cols.append(cols)
+                    self.vals.append(v)
+                    return
+        rows, cols, vals = [], [], []
+        what = "FAP" if self.face else "BAP"
+        reserved = _RESERVED_FAPS if self.face else {}
+        for j, d in enumerate(dicts):
+            p = f"{self.path}.frames[{i0 + j}].{self.pname}"
+            for info, v in _named(self.ctx, d, p, self.by_name, what, reserved):
+                rows.append(i0 + j)
+                cols.append((info.fap if self.face else info.bap) - 1)
+                vals.append(v)
+        self.rows.append(np.array(rows, np.int64))
+        self.cols.append(np.array(cols, np.int16))
+        self.vals.append(np.array(vals, np.int64))
+
+    def build(self, rate):
+        """The FapTrack / BapTrack, after checking its size against the limits."""
+        ctx, n = self.ctx, self.n
+        rate = self.rate if self.rate is not None else rate
+        if rate is None:
+            raise ctx.error(self.path, "no frame_rate (give one at the top level or in the track)")
+        width = NUM_FAPS if self.face else NUM_BAPS
+        nbytes = n * (9 * width + (80 if self.face else 0))
+        if nbytes > self.limits.max_decoded_bytes:
+            raise LimitError("max_decoded_bytes", nbytes, self.limits.max_decoded_bytes,
+                             f"bytes of the {n:,}-frame track's arrays", source=ctx.source,
+                             path=self.path)
+        numbers = np.concatenate(self.numbers) if self.numbers else np.zeros(0, np.int64)
+        mask = np.zeros((n, width), bool)
+        values = np.zeros((n, width), np.int64)
+        if self.rows:
+            rows, cols = np.concatenate(self.rows), np.concatenate(self.cols)
+            mask[rows, cols] = True
+            values[rows, cols] = np.concatenate(self.vals)
+        if not self.face:
+            return BapTrack(rate, numbers, mask, values, self.name)
+        subs = {}
+        for sub, width_ in (("viseme", 4), ("expression", 6)):
+            arr = np.zeros((n, width_), np.int64)
+            rows, vals = self.subs[sub]
+            if rows:
+                arr[rows] = vals
+                mask[rows, 0 if sub == "viseme" else 1] = True
+            subs[sub] = arr
+        return FapTrack(rate, numbers, mask, values, subs["viseme"], subs["expression"],
+                        self.name)
 
 
-def _body(ctx: _Ctx, body, rate, path: str = "$.body") -> BapTrack:
-    rate, frames, fn = _track_head(ctx, body, rate, path, ("frame", "baps"))
-    n = len(frames)
-    t = BapTrack(rate, fn, np.zeros((n, NUM_BAPS), bool), np.zeros((n, NUM_BAPS), np.int64),
-                 _name(ctx, body, path))
-    for i, fr in enumerate(frames):
-        p = f"{path}.frames[{i}].baps"
-        for info, v in _named(ctx, fr.get("baps", {}), p, bap_by_name(), "BAP", {}):
-            t.mask[i, info.bap - 1] = True
-            t.values[i, info.bap - 1] = v
-    return t
+class _Reader:
+    """frames JSON read as a stream: the document's structure by hand, every other value (a
+    frame, a frame rate, ``info``) by the json module's own decoder from its position, so that
+    a million frames never exist as Python objects at once."""
+
+    def __init__(self, text: str, ctx: _Ctx, limits: Limits):
+        self.text, self.n, self.pos = text, len(text), 0
+        self.ctx, self.limits = ctx, limits
+
+    def json_error(self, msg: str, pos: int | None = None) -> ParseError:
+        pos = self.pos if pos is None else pos
+        line = self.text.count("\n", 0, pos) + 1
+        return ParseError(f"not valid JSON: {msg}", source=self.ctx.source, line=line,
+                          column=pos - self.text.rfind("\n", 0, pos))
+
+    def ws(self) -> str:
+        self.pos = _WS.match(self.text, self.pos).end()
+        return self.text[self.pos:self.pos + 1]
+
+    def value(self):
+        try:
+            v, self.pos = _DECODER.raw_decode(self.text, self.pos)
+        except json.JSONDecodeError as e:
+            raise self.json_error(e.msg, e.pos) from None
+        except ValueError as e:     # e.g. an integer beyond Python's digit limit
+            raise ParseError(f"not valid JSON: {_value_error(e)}", source=self.ctx.source) \
+                from None
+        except RecursionError:
+            raise ParseError("JSON nested too deeply", source=self.ctx.source) from None
+        return v
+
+    def members(self):
+        """The keys of the object at ``pos`` (its '{' already passed); after each key the
+        caller reads the value, then asks for the next key."""
+        c = self.ws()
+        if c == "}":
+            self.pos += 1
+            return
+        seen = set()
+        while True:
+            if c != '"':
+                raise self.json_error("Expecting property name enclosed in double quotes")
+            key = self.value()
+            if self.ws() != ":":
+                raise self.json_error("Expecting ':' delimiter")
+            self.pos += 1
+            self.ws()
+            if key in seen:
+                raise self.json_error(f"duplicate key {json.dumps(key)[:40]}")
+            seen.add(key)
+            yield key
+            c = self.ws()
+            if c == "}":
+                self.pos += 1
+                return
+            if c != ",":
+                raise self.json_error("Expecting ',' delimiter")
+            self.pos += 1
+            c = self.ws()
+
+    def document(self) -> tuple[dict, dict[str, _Track]]:
+        doc: dict = {}
+        tracks: dict[str, _Track] = {}
+        allowed = ("format", "version", "frame_rate", "face", "body", "info")
+        self.pos += 1                        # '{'
+        for key in self.members():
+            if key not in allowed:
+                raise self.ctx.error(f"$.{key}", f"unknown key (allowed: {', '.join(allowed)})")
+            if key in ("face", "body") and self.text.startswith("{", self.pos):
+                tracks[key] = self.track(key)
+                doc[key] = True
+            else:
+                doc[key] = self.value()
+                if key == "format":
+                    _check_format(self.ctx, doc)
+        if self.ws():
+            raise self.json_error("Extra data")
+        return doc, tracks
+
+    def track(self, key: str) -> _Track:
+        path = f"$.{key}"
+        t = _Track(self.ctx, self.limits, path, key == "face")
+        self.pos += 1                        # '{'
+        for k in self.members():
+            if k not in ("name", "frame_rate", "frames"):
+                raise self.ctx.error(f"{path}.{k}", "unknown key (allowed: name, frame_rate, "
+                                                    "frames)")
+            t.given.add(k)
+            if k == "frames" and self.text.startswith("[", self.pos):
+                self.frames(t)
+            elif k == "frames":
+                self.value()
+                raise self.ctx.error(f"{path}.frames", "expected a list of frames")
+            elif k == "name":
+                t.name = self.value()
+                if not isinstance(t.name, str):
+                    raise self.ctx.error(f"{path}.name", "expected a string")
+            else:
+                t.rate = _frame_rate(self.ctx, self.value(), f"{path}.frame_rate")
+        if "frames" not in t.given:
+            raise self.ctx.error(f"{path}.frames", "expected a list of frames")
+        return t
+
+    def frames(self, t: _Track) -> None:
+        self.pos += 1                        # '['
+        if self.ws() == "]":
+            self.pos += 1
+            return
+        chunk: list = []
+        count = 0
+        max_frames = self.limits.max_frames
+        text = self.text
+        single_until = 0                     # after a failed block: one by one up to its end
+        while True:
+            # a block of whole frames in one json.loads (C speed): it ends at a '}' followed by
+            # ',' or ']', and parses only if that '}' ends a frame (a proper prefix of an object
+            # is never JSON); else the frames up to there are taken one by one
+            block = None
+            if self.pos >= single_until:
+                m = _BLOCK_END.search(text, self.pos + _BLOCK_CHARS)
+                if m is not None:
+                    cut = m.start()
+                    try:
+                        block = json.loads("[" + text[self.pos:cut + 1] + "]")
+                    except (ValueError, RecursionError):
+                        single_until = cut + 1
+            if block is not None:
+                self.pos = cut + 1
+                chunk.extend(block)
+                count += len(block)
+            else:
+                chunk.append(self.value())
+                count += 1
+            if count > max_frames:
+                raise LimitError("max_frames", count, max_frames, "frames of the track",
+                                 source=self.ctx.source,
+                                 path=f"{t.path}.frames[{max_frames}]")
+            if len(chunk) >= _CHUNK:
+                t.add(chunk)
+                chunk = []
+            c = self.ws()
+            if c == "]":
+                self.pos += 1
+                break
+            if c != ",":
+                raise self.json_error("Expecting ',' delimiter")
+            self.pos += 1
+            self.ws()
+        t.add(chunk)
 
 
-def _name(ctx: _Ctx, track: dict, path: str) -> str:
-    name = track.get("name", "")
-    if not isinstance(name, str):
-        raise ctx.error(f"{path}.name", "expected a string")
-    return name
+_WS = re.compile(r"[ \t\n\r]*")
+_BLOCK_END = re.compile(r"\}[ \t\n\r]*[,\]]")
+_DECODER = json.JSONDecoder()
 
 
-def parse_frames_json(text: str, source: str = "<json>") -> Animation:
-    """Read frames JSON text (structure in the module docstring) into an Animation."""
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
-                         column=e.colno) from None
-    except ValueError as e:     # e.g. an integer beyond Python's digit limit
-        raise ParseError(f"not valid JSON: {e}", source=source) from None
-    except RecursionError:
-        raise ParseError("JSON nested too deeply", source=source) from None
-    ctx = _Ctx(source)
-    ctx.obj(doc, "$", ("format", "version", "frame_rate", "face", "body", "info"))
+def _value_error(e: ValueError) -> str:
+    if "integer string conversion" in str(e):
+        return "an integer of more than 4,300 digits"
+    return str(e)
+
+
+def _check_format(ctx: _Ctx, doc: dict) -> None:
     if doc.get("format") != FORMAT_NAME:
         found = json.dumps(doc.get("format"))[:40]
         raise ctx.error("$.format", f"expected \"{FORMAT_NAME}\", found {found}")
+
+
+def parse_frames_json(text: str, source: str = "<json>", *,
+                      limits: Limits | None = None) -> Animation:
+    """Read frames JSON text (structure in the module docstring) into an Animation.
+
+    The frames are read one at a time and kept as sparse arrays until their number is known, so
+    memory stays in proportion to the text; more frames than ``limits.max_frames``, or track
+    arrays beyond ``limits.max_decoded_bytes`` (default: :func:`fbacodec.limits.current_limits`),
+    is a LimitError."""
+    limits = resolve(limits)
+    ctx = _Ctx(source)
+    reader = _Reader(text, ctx, limits)
+    if reader.ws() != "{":
+        try:                                 # not an object: json's own message, or the type
+            doc = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
+                             column=e.colno) from None
+        except ValueError as e:
+            raise ParseError(f"not valid JSON: {_value_error(e)}", source=source) from None
+        except RecursionError:
+            raise ParseError("JSON nested too deeply", source=source) from None
+        ctx.obj(doc, "$", ())
+    doc, tracks = reader.document()
+    _check_format(ctx, doc)
     if doc.get("version") != FORMAT_VERSION or isinstance(doc.get("version"), bool):
         raise ctx.error("$.version", f"expected {FORMAT_VERSION}, found "
                                      f"{json.dumps(doc.get('version'))[:40]}")
     rate = _frame_rate(ctx, doc["frame_rate"], "$.frame_rate") if "frame_rate" in doc else None
     if "face" not in doc and "body" not in doc:
         raise ctx.error("$", "expected a \"face\" or a \"body\" track (or both)")
-    face = _face(ctx, doc["face"], rate) if "face" in doc else None
-    body = _body(ctx, doc["body"], rate) if "body" in doc else None
+    out = {}
+    for key in ("face", "body"):
+        if key in tracks:
+            out[key] = tracks[key].build(rate)
+        elif key in doc:
+            ctx.obj(doc[key], f"$.{key}", ("name", "frame_rate", "frames"))
     info = doc.get("info", {})
     if not isinstance(info, dict):
         raise ctx.error("$.info", "expected an object")
@@ -227,13 +487,15 @@ def parse_frames_json(text: str, source: str = "<json>") -> Animation:
         warnings.warn(f"{source}: {len(ctx.rounded)} value(s) had a fraction and were rounded to "
                       f"the nearest integer (first at {ctx.rounded[0]})", FormatWarning,
                       stacklevel=2)
-    return Animation(face=face, body=body, info=dict(info))
+    return Animation(face=out.get("face"), body=out.get("body"), info=dict(info))
 
 
-def read_frames_json(path: str | os.PathLike, source: str | None = None) -> Animation:
+def read_frames_json(path: str | os.PathLike, source: str | None = None, *,
+                     limits: Limits | None = None) -> Animation:
     """Read a frames JSON file (``-`` = stdin)."""
     text = decode_text(read_input_bytes(path))
-    return parse_frames_json(text, source or ("<stdin>" if str(path) == "-" else str(path)))
+    return parse_frames_json(text, source or ("<stdin>" if str(path) == "-" else str(path)),
+                             limits=limits)
 
 
 def _rate_json(r: float):

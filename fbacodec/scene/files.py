@@ -38,7 +38,7 @@ from .bt import read_bt, write_bt
 from ..bifs.codec import decode_stream, encode_stream
 from ..containers.bifsfile import nhnt_bytes, parse_nhnt, read_bifs_file, write_bifs_file
 from .model import BifsConfig, BifsStream
-from .scenejson import scene_from_json, scene_to_json
+from .scenejson import load_scene_json, scene_from_json, scene_to_json
 from ..errors import FbaCodecError, ParseError
 from ..fileio import atomic_output
 from .stats import bifs_stats, format_bifs_stats
@@ -150,18 +150,7 @@ def parse_scene(data: bytes, kind: str, name: str = "<input>", path: str | None 
                 "vrml": doc.vrml}
         return doc.stream, doc.config, meta
     if kind == "scene":
-        text = _text(data, name)
-        try:
-            obj = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ParseError(f"not valid JSON: {e.msg}", source=name, line=e.lineno,
-                             column=e.colno) from None
-        except RecursionError:
-            raise ParseError("JSON nested too deep", source=name) from None
-        try:
-            stream, cfg = scene_from_json(obj)
-        except ParseError as e:
-            raise ParseError(e.message, source=name, line=e.line, column=e.column) from None
+        stream, cfg = load_scene_json(_text(data, name), name)
         return stream, cfg, {"kind": "scene", "source": name, "names": {}}
     if kind in ("bifs", "nhnt"):
         oti, dsi, timescale, aus, _ = raw_stream(data, kind, name, path)

@@ -10,12 +10,17 @@ JSON path of the problem (``$.access_units[0].commands[1].node.fields.point[3]``
 
 from __future__ import annotations
 
+import json
 import math
+from itertools import chain
 from typing import Any
+
+import numpy as np
 
 from ..errors import EncodeError, ParseError
 from ..bifs import nodetables as nt
-from .bt import format_float32, to_float32
+from ..limits import LimitError, Limits, resolve
+from .bt import format_float32, format_float32_array, to_float32
 from .compare import diff, scenes_equal          # re-exported for convenience
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -23,11 +28,13 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
                     SceneReplace, SFImage)
 
-__all__ = ["FORMAT", "VERSION", "scene_to_json", "scene_from_json", "diff", "scenes_equal"]
+__all__ = ["FORMAT", "VERSION", "scene_to_json", "scene_from_json", "load_scene_json", "diff",
+           "scenes_equal"]
 
 FORMAT = "fbacodec-scene"
 VERSION = 1
-MAX_DEPTH = 200
+MAX_DEPTH = Limits.max_depth        # the default; ``limits.max_depth`` applies
+_NUMERIC_MF = {"SFInt32", "SFFloat", "SFTime", *nt.NCOMP}
 
 _CONFIG_KEYS = {        # JSON key -> (BifsConfig attribute, type)
     "version": ("version", int), "nodeIDbits": ("node_id_bits", int),
@@ -80,6 +87,10 @@ class _Out:
     def value(self, ftype: str, v: Any) -> Any:
         if ftype.startswith("MF"):
             sft = nt.sf_type(ftype)
+            if sft in nt.NCOMP and sft != "SFTime" and len(v):
+                fast = _mf_floats_json(sft, v)
+                if fast is not None:
+                    return fast
             return [self.value(sft, x) for x in v]
         if ftype == "SFNode":
             return self.node(v)
@@ -164,6 +175,20 @@ class _Out:
         return o
 
 
+def _mf_floats_json(sft: str, v) -> list | None:
+    """An MF field of float32 numbers as JSON values in one vectorised pass: the shortest decimal
+    of each (format_float32), as float; None when the values are not a plain rectangle."""
+    n = nt.NCOMP[sft]
+    try:
+        arr = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if arr.shape != ((len(arr),) if n == 1 else (len(arr), n)):
+        return None
+    flat = np.array(format_float32_array(arr).split(" "), dtype=np.float64)
+    return flat.tolist() if n == 1 else flat.reshape(-1, n).tolist()
+
+
 def config_to_json(cfg: BifsConfig) -> dict:
     return {k: (list(getattr(cfg, a)) if t is list else getattr(cfg, a))
             for k, (a, t) in _CONFIG_KEYS.items()}
@@ -187,11 +212,29 @@ def scene_to_json(stream: BifsStream, config: BifsConfig | None = None) -> dict:
 # --- from JSON ---------------------------------------------------------------------------------
 
 class _In:
-    def __init__(self):
+    def __init__(self, limits: Limits | None = None):
         self.by_name: dict[str, Node] = {}
         self.by_id: dict[int, Node] = {}
         self.types: dict[int, str] = {}
         self.depth = 0
+        self.limits = resolve(limits)
+        self.nodes = 0
+        self.decoded = 0
+        self.def_names: set[str] = set()
+
+    def limit(self, path: str, name: str, value: int, what: str) -> LimitError:
+        return LimitError(name, value, getattr(self.limits, name), what, source="scene JSON",
+                          path=path)
+
+    def count_decoded(self, path: str, nbytes: int) -> None:
+        self.decoded += nbytes
+        if self.decoded > self.limits.max_decoded_bytes:
+            raise self.limit(path, "max_decoded_bytes", self.decoded, "bytes of field values")
+
+    def string(self, v: str, path: str) -> str:
+        if len(v) > self.limits.max_string_length:
+            raise self.limit(path, "max_string_length", len(v), "string length")
+        return v
 
     @staticmethod
     def err(path: str, msg: str) -> ParseError:
@@ -224,7 +267,10 @@ class _In:
     def num(self, v: Any, path: str, what: str) -> float:
         if not _is(v, float):
             raise self.err(path, f"expected a number ({what}), found {_jtype(v)}")
-        return float(v)
+        try:
+            return float(v)
+        except OverflowError:       # an integer literal of more than 308 digits
+            raise self.err(path, f"{str(v)[:20]}... is out of range ({what})") from None
 
     def f32(self, v: Any, path: str, what: str) -> float:
         x = self.num(v, path, what)
@@ -253,9 +299,12 @@ class _In:
             if not _in_ndt(n.type, ndt):
                 raise self.err(f"{path}.USE", f"node {n.type} is not valid here (expects {ndt})")
             return n
+        self.nodes += 1
+        if self.nodes > self.limits.max_nodes:
+            raise self.limit(path, "max_nodes", self.nodes, "nodes")
         self.depth += 1
-        if self.depth > MAX_DEPTH:
-            raise self.err(path, f"nodes nested deeper than {MAX_DEPTH}")
+        if self.depth > self.limits.max_depth:
+            raise self.limit(path, "max_depth", self.depth, "nodes nested deeper than max_depth")
         unknown = set(d) - {"node", "id", "DEF", "fields"}
         if unknown:
             raise self.err(path, f"unknown key(s) {sorted(unknown)} in a node")
@@ -268,9 +317,10 @@ class _In:
         if "id" in d:
             n.node_id = self.int_(d["id"], f"{path}.id", "node ID", 1, (1 << 31) - 1)
         if "DEF" in d:
-            n.name = self.get(d, "DEF", path, str, "DEF name")
+            n.name = self.string(self.get(d, "DEF", path, str, "DEF name"), f"{path}.DEF")
             if n.node_id is None:
                 raise self.err(path, "a DEF name needs an \"id\"")
+            self.def_name(n.name, f"{path}.DEF")
         nd = nt.node_def(t)
         fields = self.get(d, "fields", path, dict, "the node's fields", {})
         for k, fv in fields.items():
@@ -292,6 +342,14 @@ class _In:
             if not isinstance(v, list):
                 raise self.err(path, f"expected an array ({ftype}), found {_jtype(v)}")
             sft = nt.sf_type(ftype)
+            count = len(v) if sft != "SFImage" else 0
+            if count > self.limits.max_mf_values:
+                raise self.limit(path, "max_mf_values", count, f"values of {ftype}")
+            if sft in _NUMERIC_MF:
+                self.count_decoded(path, 8 * nt.NCOMP.get(sft, 1) * count)
+                fast = _mf_numbers(sft, v)
+                if fast is not None:
+                    return fast
             out = []
             for i, x in enumerate(v):
                 if ftype == "MFNode" and x is None:
@@ -320,10 +378,10 @@ class _In:
         if ftype == "SFString":
             if not isinstance(v, str):
                 raise self.err(path, f"expected a string, found {_jtype(v)}")
-            return v
+            return self.string(v, path)
         if ftype == "SFURL":
             if isinstance(v, str):
-                return v
+                return self.string(v, path)
             d = self.obj(v, path, "a URL string or {\"od\": id}")
             if set(d) != {"od"}:
                 raise self.err(path, "an OD URL is {\"od\": <id>}")
@@ -344,6 +402,7 @@ class _In:
             if len(data) != w * h * c:
                 raise self.err(f"{path}.pixels", f"{len(data)} bytes, expected {w}*{h}*{c} = "
                                                  f"{w * h * c}")
+            self.count_decoded(path, len(data))
             return SFImage(w, h, c, data)
         raise self.err(path, f"field type {ftype} is not supported")
 
@@ -372,8 +431,15 @@ class _In:
         if "id" in d:
             r.route_id = self.int_(d["id"], f"{path}.id", "route ID", 1, (1 << 31) - 1)
         if "DEF" in d:
-            r.name = self.get(d, "DEF", path, str, "route name")
+            r.name = self.string(self.get(d, "DEF", path, str, "route name"), f"{path}.DEF")
+            self.def_name(r.name, f"{path}.DEF")
         return r
+
+    def def_name(self, name: str, path: str) -> None:
+        if name not in self.def_names:
+            self.def_names.add(name)
+            if len(self.def_names) > self.limits.max_def_names:
+                raise self.limit(path, "max_def_names", len(self.def_names), "DEF names")
 
     def position(self, d: dict, path: str) -> int:
         return self.int_(self.get(d, "position", path, int, "position", -1), f"{path}.position",
@@ -450,6 +516,37 @@ class _In:
         raise self.err(f"{path}.command", f"unknown command {name!r}")
 
 
+def _mf_numbers(sft: str, v: list) -> list | None:
+    """A JSON array of numbers (or of number arrays, for vectors) as the model's MF values in one
+    numpy pass, rounded to float32 where the type is float32; None when anything is not plain
+    (a bool, a wrong length, an overflow...): the per-value path then says where."""
+    n = nt.NCOMP.get(sft, 1)
+    if n > 1:
+        if not all(type(x) is list and len(x) == n for x in v):
+            return None
+        types = set(map(type, chain.from_iterable(v)))
+    else:
+        types = set(map(type, v))
+    is_int = sft == "SFInt32"
+    if not types <= ({int} if is_int else {int, float}):
+        return None
+    try:
+        arr = np.array(v, dtype=np.int64 if is_int else np.float64)
+    except (OverflowError, ValueError):
+        return None
+    if is_int:
+        if arr.size and (arr.min() < -(1 << 31) or arr.max() > (1 << 31) - 1):
+            return None
+        return arr.tolist()
+    if sft == "SFTime":
+        return arr.tolist()
+    with np.errstate(over="ignore", invalid="ignore"):
+        f = arr.astype(np.float32)
+    if not np.isfinite(f).all():
+        return None
+    return f.tolist() if n == 1 else list(map(tuple, f.tolist()))
+
+
 def _in_ndt(node_type: str, ndt: str | None) -> bool:
     if ndt is None or ndt == "SFWorldNode":
         return True
@@ -515,10 +612,40 @@ def config_from_json(v: Any, path: str = "$.config") -> BifsConfig:
     return cfg
 
 
-def scene_from_json(obj: Any) -> tuple[BifsStream, BifsConfig | None]:
+def load_scene_json(text: str | bytes, source: str = "scene JSON", *,
+                    limits: Limits | None = None) -> tuple[BifsStream, BifsConfig | None]:
+    """Parse scene-JSON text: ``(stream, config)`` as :func:`scene_from_json`.  Text that is not
+    JSON (including what ``json.loads`` refuses beyond its syntax: an integer of more than 4,300
+    digits, nesting deeper than the interpreter's stack) is a ParseError naming ``source``."""
+    limits = resolve(limits)
+    if isinstance(text, (bytes, bytearray)):
+        try:
+            text = bytes(text).decode("utf-8-sig")
+        except UnicodeDecodeError:
+            raise ParseError("not UTF-8 text", source=source) from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
+                         column=e.colno) from None
+    except ValueError as e:        # e.g. an integer literal beyond Python's 4,300 digits
+        raise ParseError(f"not valid JSON: {e}", source=source) from None
+    except RecursionError:
+        raise ParseError("JSON nested too deep", source=source) from None
+    try:
+        return scene_from_json(obj, limits=limits)
+    except LimitError as e:
+        raise LimitError(e.limit, e.value, e.bound, e.what, source=source, path=e.path) from None
+    except ParseError as e:
+        raise ParseError(e.message, source=source, line=e.line, column=e.column) from None
+
+
+def scene_from_json(obj: Any, *, limits: Limits | None = None
+                    ) -> tuple[BifsStream, BifsConfig | None]:
     """Read a scene-JSON dict: ``(stream, config)``, config None when the JSON has ``null``
-    (the stream then has the default :class:`BifsConfig`)."""
-    p = _In()
+    (the stream then has the default :class:`BifsConfig`).  Beyond ``limits`` (default:
+    :func:`fbacodec.limits.current_limits`): LimitError."""
+    p = _In(limits)
     d = p.obj(obj, "$", "a scene JSON document")
     fmt = d.get("format")
     if fmt != FORMAT:

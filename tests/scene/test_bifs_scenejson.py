@@ -22,6 +22,7 @@ from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldRepla
                                  SFImage)
 from fbacodec.scene.scenejson import FORMAT, scene_from_json, scene_to_json
 from fbacodec.errors import ParseError
+from fbacodec.limits import LimitError
 
 from bifs_scene_strategies import streams
 
@@ -237,7 +238,7 @@ def test_not_an_object():
         scene_from_json([1, 2])
 
 
-def test_deep_json_is_a_parse_error():
+def test_deep_json_is_a_limit_error():
     node = {"node": "Group", "fields": {}}
     root = node
     for _ in range(300):
@@ -246,8 +247,10 @@ def test_deep_json_is_a_parse_error():
         node = child
     obj = base()
     obj["access_units"][0]["commands"][0]["root"] = root
-    with pytest.raises(ParseError, match="nested deeper than 200"):
+    with pytest.raises(LimitError, match="nested deeper than max_depth: 201 exceeds the limit "
+                                         "max_depth = 200") as e:
         scene_from_json(obj)
+    assert e.value.path.endswith(".fields.children[0]") and e.value.path.startswith("$.access")
 
 
 def test_random_mutations_give_parse_errors_only():

@@ -333,6 +333,9 @@ def _sphere_encode(comp, nbits: int, ndim: int, gpac_compat: bool):
         if abs(x) > best:
             best = abs(x)
             orient = i
+    if not comp[orient] or not math.isfinite(comp[orient]):
+        raise EncodeError(f"cannot quantise {tuple(comp)} on the unit sphere: no finite largest "
+                          f"component")
     half = 1 << (nbits - 1)
     codes = []
     for i in range(ndim - 1):
@@ -371,6 +374,16 @@ def _sphere_decode(orient: int, codes, nbits: int, ndim: int, direction: int, gp
     return out
 
 
+def _unit_scaled(v):
+    """``v`` divided by its largest magnitude (same direction, components in [-1, 1]), for the
+    vectors whose float32 length over- or underflows (a component of 1e20 or 1e-30); None when
+    that magnitude is 0, infinite or NaN."""
+    m = max(abs(f32(c)) for c in v)
+    if not 0 < m < math.inf:
+        return None
+    return [f32(f32(c) / m) for c in v]
+
+
 def _normalise3(v):
     x, y, z = (f32(c) for c in v)
     ln = f32(math.sqrt(f32(f32(f32(x * x) + f32(y * y)) + f32(z * z))))
@@ -386,8 +399,10 @@ def encode_normal(v, nbits: int, *, gpac_compat: bool = False):
     ``True``: GPAC's encoder (swapped atan2: every tangent coded as an extreme value)."""
     _check_sphere_bits(nbits)
     n = _normalise3(v)
-    if n is None:
-        raise EncodeError(f"cannot quantise the normal {tuple(v)}: zero length or NaN")
+    if n is None or not any(n):              # the float32 length over- or underflowed
+        n = _normalise3(_unit_scaled(v)) if _unit_scaled(v) else None
+    if n is None or not any(n) or not all(math.isfinite(c) for c in n):
+        raise EncodeError(f"cannot quantise the normal {tuple(v)}: zero length, infinite or NaN")
     orient, codes = _sphere_encode(n, nbits, 3, gpac_compat)
     dir_bit = 0 if n[orient] > 0 else 1
     return dir_bit, orient, codes
@@ -408,6 +423,9 @@ def decode_normal(dir_bit: int, orient: int, codes, nbits: int, *, gpac_compat: 
 def _quaternion(r):
     x, y, z, angle = (f32(c) for c in r)
     ln = f32(math.sqrt(f32(f32(f32(x * x) + f32(y * y)) + f32(z * z))))
+    if ln == math.inf and _unit_scaled((x, y, z)):      # an axis component of 1e20
+        x, y, z = _unit_scaled((x, y, z))
+        ln = f32(math.sqrt(f32(f32(f32(x * x) + f32(y * y)) + f32(z * z))))
     if ln == 0 or ln != ln:
         x, y, z = 0.0, 0.0, 1.0
     elif ln != 1.0:

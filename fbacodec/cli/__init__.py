@@ -36,6 +36,7 @@ import click
 from .. import __version__
 from ..errors import FbaCodecError, FormatWarning
 from ..fileio import atomic_output, read_input_bytes
+from .limit_options import limit_options
 
 # --------------------------------------------------------------------------------------------
 # errors and warnings
@@ -136,6 +137,7 @@ JSON_FORMATS = {"fbacodec-frames": "frames", "fbacodec-scene": "scene"}
 FBA_START_CODES = (b"\x00\x00\x01\xba", b"\x00\x00\x01\x01")
 
 _FORMAT_KEY = re.compile(rb'"format"\s*:\s*"([^"\\]{0,64})"')
+_LEADING_FORMAT = re.compile(rb'(?:\xef\xbb\xbf)?\s*\{\s*"format"\s*:\s*"([^"\\]{0,64})"\s*[,}]')
 
 
 @dataclass
@@ -150,6 +152,9 @@ def _json_kind(data: bytes, name: str) -> str:
     """``frames`` or ``scene`` from the top-level ``"format"`` key of a JSON input.  Invalid JSON
     whose text still names a known format goes to that format's reader, which reports the error
     with its line and column."""
+    m = _LEADING_FORMAT.match(data)         # "format" first (as written): no json.loads of it all
+    if m and m.group(1).decode("utf-8", "replace") in JSON_FORMATS:
+        return JSON_FORMATS[m.group(1).decode()]
     try:
         doc = json.loads(data.decode("utf-8-sig"))
         fmt = doc.get("format") if isinstance(doc, dict) else None
@@ -333,6 +338,7 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 @click.group(context_settings=CONTEXT)
 @click.version_option(__version__, "-V", "--version", prog_name="fbacodec")
+@limit_options
 def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +35,7 @@ __all__ = ["BAP_DIALECTS", "FAP_DIALECTS", "KINDS", "decode_text", "parse_bap", 
            "sniff_kind", "write_animation", "write_bap", "write_fap", "write_frames_json"]
 
 KINDS = ("fap", "bap", "frames")
+_LEADING_FORMAT = re.compile(r'\{\s*"format"\s*:\s*"fbacodec-frames"\s*[,}]')
 _EXTENSIONS = {".fap": "fap", ".bap": "bap", ".json": "frames"}
 
 
@@ -49,6 +51,8 @@ def sniff_kind(text: str, filename: str | None = None) -> str:
     src = filename or "<input>"
     stripped = text.lstrip("\ufeff \t\r\n")
     if stripped.startswith("{"):
+        if _LEADING_FORMAT.match(stripped):   # "format" first, as written: no json.loads of it all
+            return "frames"
         try:
             doc = json.loads(stripped)
         except (ValueError, RecursionError):      # JSONDecodeError is a ValueError

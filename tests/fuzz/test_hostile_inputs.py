@@ -4,7 +4,8 @@ For each entry point (FBA stream, BIFSConfig, BIFS access units, .bifs container
 scene JSON, .fap/.bap/frames JSON): truncation at every position of real inputs (the project's
 test vectors and GPAC's), seeded bit flips, random bytes (hypothesis), and crafted cases whose
 counts claim far more than the input holds.  Each case must end within ``CASE_SECONDS``; crafted
-cases are also run under tracemalloc and must stay below ``PEAK_BYTES``.
+cases are also run under tracemalloc and must stay below ``PEAK_BYTES``.  The helpers (``survive``,
+``bounded``, ``flips``) are the fuzzing harness's (tests/fuzz/harness.py).
 """
 
 from __future__ import annotations
@@ -12,8 +13,7 @@ from __future__ import annotations
 from paths import ROOT, SHARED
 import json
 import random
-import time
-import tracemalloc
+import sys
 import warnings
 from pathlib import Path
 
@@ -37,62 +37,17 @@ from fbacodec.errors import (BitstreamError, EncodeError, EndOfStreamError, FbaC
 from fbacodec.fba import decode_fba, encode_fba
 from fbacodec.fba.syntax import read_plane_header
 from fbacodec.formats import parse_bap, parse_fap, parse_frames_json
+from fbacodec.limits import LimitError
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from harness import CASE_SECONDS, STATS, bounded, flips, survive  # noqa: E402
 
 GPAC = SHARED / "vectors" / "gpac"
 GPAC_PMF = SHARED / "vectors" / "gpac-pmf"
 REALDATA = SHARED / "realdata"
 
-CASE_SECONDS = 2.0                 # generous per-case bound (2-core machine)
-PEAK_BYTES = 64 * 2 ** 20          # tracemalloc peak for a crafted input of a few KB
-
 FBA_VECTORS = sorted((ROOT / "testvectors" / "fba").glob("*.fba"))
 BIFS_VECTORS = sorted((ROOT / "testvectors" / "bifs").glob("*.bifs"))
-
-STATS = {"cases": 0, "slowest": 0.0, "slowest_case": "", "peak": 0}
-
-
-def survive(fn, data, label: str = ""):
-    """Run ``fn(data)``: return the FbaCodecError it raised (or None); anything else fails the
-    test, as does taking longer than CASE_SECONDS."""
-    t0 = time.perf_counter()
-    err = None
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FormatWarning)
-        try:
-            fn(data)
-        except FbaCodecError as e:
-            err = e
-    dt = time.perf_counter() - t0
-    STATS["cases"] += 1
-    if dt > STATS["slowest"]:
-        STATS["slowest"], STATS["slowest_case"] = dt, label
-    assert dt < CASE_SECONDS, f"{label}: {dt:.2f} s"
-    if isinstance(err, BitstreamError):
-        assert err.pos is not None, f"{label}: {err} has no bit position"
-    return err
-
-
-def bounded(fn, data, label: str = ""):
-    """``survive`` under tracemalloc: also assert the peak allocation."""
-    tracemalloc.start()
-    try:
-        err = survive(fn, data, label)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    STATS["peak"] = max(STATS["peak"], peak)
-    assert peak < PEAK_BYTES, f"{label}: peak {peak / 2 ** 20:.1f} MB"
-    return err
-
-
-def flips(data: bytes, count: int, seed: int):
-    rng = random.Random(seed)
-    for _ in range(count):
-        b = bytearray(data)
-        for _ in range(rng.choice((1, 1, 2, 8))):
-            p = rng.randrange(8 * len(b))
-            b[p // 8] ^= 0x80 >> (p % 8)
-        yield bytes(b)
 
 
 def bits_of(data: bytes) -> bitarray:
@@ -410,7 +365,8 @@ def test_bt_truncated(path):
 def test_bt_hostile_text():
     deep = "Group { children [ " * 5000
     err = bounded(read_bt, deep, "BT deep nesting")
-    assert isinstance(err, ParseError) and err.line == 1 and err.column is not None
+    assert isinstance(err, LimitError) and err.limit == "max_depth" and err.line == 1
+    assert err.column is not None
     err = bounded(read_bt, "PixelTexture { image 4095 4095 4 0x00 }", "SFImage 4095x4095x4")
     assert isinstance(err, ParseError)
     err = bounded(read_bt, "Coordinate { point [ " + "1 " * 8000, "unterminated MF")
@@ -436,7 +392,7 @@ def test_scene_json_hostile():
     doc = {"format": "fbacodec-scene", "version": 1, "timescale": 1000,
            "access_units": [{"time": 0, "commands": [{"command": "SceneReplace", "root": deep}]}]}
     err = bounded(scene_from_json, doc, "scene JSON deep nesting")
-    assert isinstance(err, ParseError) and "$" in str(err)
+    assert isinstance(err, LimitError) and err.limit == "max_depth" and "$" in str(err)
     for bad in (None, [], {"format": "fbacodec-scene"}, {"format": "x"}, "text", 1e308,
                 {"format": "fbacodec-scene", "version": 1, "access_units": [{"time": -1}]},
                 {"format": "fbacodec-scene", "version": 1, "access_units": "x" * 10000}):

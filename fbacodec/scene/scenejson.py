@@ -629,7 +629,9 @@ def load_scene_json(text: str | bytes, source: str = "scene JSON", *,
         raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
                          column=e.colno) from None
     except ValueError as e:        # e.g. an integer literal beyond Python's 4,300 digits
-        raise ParseError(f"not valid JSON: {e}", source=source) from None
+        msg = "an integer of more than 4,300 digits" if "integer string conversion" in str(e) \
+            else str(e)
+        raise ParseError(f"not valid JSON: {msg}", source=source) from None
     except RecursionError:
         raise ParseError("JSON nested too deep", source=source) from None
     try:

@@ -211,6 +211,8 @@ class BtDocument:
 _SEPS = " \t\r\n\f\v,"                               # what separates tokens (commas included)
 _SKIP = re.compile(r"(?:[ \t\r\n\f\v,]+|#[^\n]*)*")
 _WORD_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#.]+')
+_COMMON_TOKEN = re.compile(r'(?:[ \t\r\n\f\v,]+|#[^\n]*)*+(?:([{}\[\]])|'
+                           r'([A-Za-z_][^ \t\r\n\f\v,{}\[\]"#.]*+))')
 _NUMTOK_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#]+')  # a number runs to a delimiter ('.' too)
 _STRING_RE = re.compile(r'"([^"\\]*(?:\\.[^"\\]*)*)"', re.S)
 _UNESCAPE = re.compile(r"\\(.)", re.S)
@@ -335,6 +337,12 @@ class _Parser:
     def scan(self, pos: int) -> _Tok:
         """The token at or after text position ``pos`` (separators and comments skipped)."""
         text = self.text
+        m = _COMMON_TOKEN.match(text, pos)            # a brace or a plain word: one match
+        if m is not None:
+            if m.group(1):
+                return _Tok("punct", m.group(1), m.start(1), m.end())
+            if m.end() - m.start(2) <= self.limits.max_string_length:
+                return _Tok("word", m.group(2), m.start(2), m.end())
         pos = _SKIP.match(text, pos).end()
         if pos >= self.n:
             return _Tok("eof", "", self.n, self.n)

@@ -108,3 +108,24 @@ class Animation:
     def frame_rate(self) -> float:
         t = self.face or self.body
         return t.frame_rate if t is not None else 25.0
+
+
+def merge_animations(parts: list[tuple[str, Animation]]) -> Animation:
+    """One Animation from several ``(source name, animation)`` inputs: at most one face track and
+    one body track in all (a stream carries one of each)."""
+    from .errors import EncodeError
+    tracks: dict[str, tuple[object, str]] = {}
+    info: dict = {}
+    for name, anim in parts:
+        for attr in ("face", "body"):
+            track = getattr(anim, attr)
+            if track is None:
+                continue
+            if attr in tracks:
+                raise EncodeError(f"two {attr} tracks given ({tracks[attr][1]} and {name}); "
+                                  f"a stream carries one face and one body")
+            tracks[attr] = (track, name)
+        info.update(getattr(anim, "info", {}) or {})
+    info["sources"] = [name for name, _ in parts]
+    return Animation(face=tracks.get("face", (None,))[0], body=tracks.get("body", (None,))[0],
+                     info=info)

@@ -75,3 +75,13 @@ class ParseError(FbaCodecError):
 class FormatWarning(UserWarning):
     """A repaired oddity of an input file (the reader went on).  Issued with ``warnings.warn``;
     the CLI prints each as one ``warning:`` line on stderr."""
+
+
+class OutputError(FbaCodecError):
+    """An output cannot be written where it was asked for (a directory or device, one of the
+    command's inputs, a missing or unwritable directory).  Nothing was written."""
+
+
+class LimitError(FbaCodecError):
+    """An input exceeds a resource limit (its count, size or depth); the message names the limit
+    and the number."""

@@ -37,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import nodetables as nt  # noqa: E402
 from fbacodec.scene.bt import write_bt  # noqa: E402
 from fbacodec.bifs.codec import decode_stream, encode_stream  # noqa: E402
@@ -103,8 +104,8 @@ def _best(fn, repeat: int):
 def bench_variant(name: str, stream, repeat: int, **opts) -> dict:
     enc_s, (dsi, oti, aus) = _best(lambda: encode_stream(stream, **opts), repeat)
     items = [(au.time, data, au.is_rap) for au, data in zip(stream.access_units, aus)]
-    dec_s, _ = _best(lambda: decode_stream(dsi, oti, items, timescale=stream.timescale), repeat)
-    data = write_bifs_file(oti, dsi, stream.timescale, items)
+    dec_s, _ = _best(lambda: decode_stream(EncodedStream.of(oti, dsi, items, stream.timescale)), repeat)
+    data = write_bifs_file(EncodedStream.of(oti, dsi, items, stream.timescale))
     return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 3),
             "decode_s": round(dec_s, 3), "oti": oti,
             "gzip9_bytes": len(gzip.compress(data, 9)),
@@ -138,8 +139,9 @@ def run(n: int, repeat: int) -> dict:
             bench_variant("BIFS, quantised", quant, repeat),
             bench_variant("BIFS, quantised + predictive", quant_pmf, repeat, predictive=True)]
     # where the bits go, and what predictive coding saves per field (fbacodec stats)
-    dsi, oti, aus = encode_stream(quant_pmf, predictive=True)
-    st = bifs_stats(dsi, oti, [(0, aus[0], True)])
+    _es = encode_stream(quant_pmf, predictive=True)
+    dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
+    st = bifs_stats(EncodedStream.of(oti, dsi, [(0, aus[0], True)]))
     pmf = st["predictive"]
     savings = {k: {"predictive_fields": v["fields"], "values": v["values"],
                    "bits": v["field_bits"], "plain_bits": v["plain_field_bits"],

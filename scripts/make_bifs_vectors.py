@@ -28,8 +28,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.scene.bt import write_bt  # noqa: E402
-from fbacodec.containers.bifsfile import read_bifs_stream, write_bifs_file  # noqa: E402
+from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
+from fbacodec.scene.files import read_bifs_stream  # noqa: E402
 from fbacodec.scene.model import AccessUnit, FieldReplace, NodeReplace  # noqa: E402
 from fbacodec.scene.scenejson import scene_to_json  # noqa: E402
 from fbacodec.models import synthetic_body, synthetic_face  # noqa: E402
@@ -175,11 +177,11 @@ def build(name: str) -> dict[str, bytes] | str:
         oti, dsi, timescale, aus = encode_scene(s2, cfg, **opts)
     except Exception as e:           # e.g. an encoder option the codec does not offer yet
         return f"{type(e).__name__}: {e}"
-    data = write_bifs_file(oti, dsi, timescale, aus)
+    data = write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale))
     decoded = read_bifs_stream(data)
     if opts.get("predictive"):
         # the vector must show what it claims: predictive fields, in the requested intraMode
-        pmf = bifs_stats(dsi, oti, aus, compare_plain=False).get("predictive") or {}
+        pmf = bifs_stats(EncodedStream.of(oti, dsi, aus), compare_plain=False).get("predictive") or {}
         modes = {m for v in pmf.get("fields", {}).values() for m in v["intra_modes"]}
         want = opts.get("pmf_intra_mode")
         if opts.get("pmf_fields"):

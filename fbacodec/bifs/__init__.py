@@ -1,16 +1,15 @@
-"""BIFS (MPEG-4 Systems scene description) for FBA models: scene model, node tables, codec.
+"""The BIFS codec (MPEG-4 Systems scene description, bifs.md): node tables, quantisers, coding
+state, BIFSConfig, decoder, encoder and predictive MF fields.
 
-Re-exports the codec's public API; the scene model lives in :mod:`fbacodec.scene.model`, the node
-tables in :mod:`fbacodec.bifs.nodetables`, the quantisers in :mod:`fbacodec.bifs.quant`.
+The scene model it decodes into and encodes from is :mod:`fbacodec.scene.model`; files that
+carry a BIFS stream are in :mod:`fbacodec.containers`.
 """
 
 from .codec import (DEFAULT_MAX_DEPTH, BifsDecoder, BifsEncoder, BifsStats, decode_stream,
                     encode_stream)
+from .coding import CodingState
 from .config import config_for_stream, decode_bifs_config, encode_bifs_config
-from ..containers.bifsfile import (nhnt_bytes, parse_nhnt, read_bifs_file, read_bifs_stream, read_nhnt,
-                        write_bifs_file, write_bifs_stream, write_nhnt)
 
-__all__ = ["BifsDecoder", "BifsEncoder", "BifsStats", "DEFAULT_MAX_DEPTH", "decode_stream",
-           "encode_stream", "config_for_stream", "decode_bifs_config", "encode_bifs_config",
-           "read_bifs_file", "write_bifs_file", "read_nhnt", "write_nhnt", "nhnt_bytes",
-           "parse_nhnt", "read_bifs_stream", "write_bifs_stream"]
+__all__ = ["BifsDecoder", "BifsEncoder", "BifsStats", "CodingState", "DEFAULT_MAX_DEPTH",
+           "decode_stream", "encode_stream", "config_for_stream", "decode_bifs_config",
+           "encode_bifs_config"]

@@ -59,7 +59,7 @@ Predictive MF fields (§5): the decoder reads the isPredictive bit whenever the 
 usePredictiveMFField and hands the field to :mod:`fbacodec.bifs.predictive`; the encoder's
 ``predictive`` / ``pmf_fields`` options are described in :class:`BifsEncoder`.
 
-Statistics (``collect_stats=True``): :class:`BifsStats` attributes every bit of every AU to
+Statistics (``collect_stats=True``, or ``encode_stream(..., stats=BifsStats())``): :class:`BifsStats` attributes every bit of every AU to
 command overhead (``commands[name]``), node headers (``nodes[type]``: USE/code/DEF/mask bits),
 fields (``fields[(type, field)]``: structure and values, nested nodes excluded) and padding, so
 that ``commands + nodes + fields + padding == total_bits``; ``quantised_bits`` / ``raw_bits``
@@ -72,6 +72,7 @@ from .coding import DEFAULT_MAX_DEPTH, MAX_ZERO_WIDTH_ELEMENTS, BifsStats
 from .config import config_for_stream, decode_bifs_config, encode_bifs_config
 from .decoder import BifsDecoder
 from .encoder import BifsEncoder
+from ..containers.stream import EncodedStream, Sample
 from ..scene.model import AccessUnit, BifsStream, SceneReplace
 
 __all__ = ["BifsDecoder", "BifsEncoder", "BifsStats", "encode_stream", "decode_stream",
@@ -84,45 +85,42 @@ def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predicti
                   node_id_bits: int | None = None, gpac_compat: bool = False,
                   gpac_pad: bool = False, normal_policy: str = "refuse",
                   pmf_fields: dict | None = None, pmf_intra_mode: int | None = None,
-                  collect_stats: bool = False, stats_out: list | None = None):
+                  stats: BifsStats | None = None) -> EncodedStream:
     """Encode ``stream`` with MP4Box's config choices (:func:`config_for_stream`).
 
-    Returns ``(dsi, oti, aus)``: the BIFSConfig bytes, the objectTypeIndication (1 or 2) and
-    one byte string per access unit.  ``use_names`` overrides every SceneReplace's useNames
-    (MP4Box ``-def``).  With ``collect_stats`` the encoder's :class:`BifsStats` is appended to
-    ``stats_out``."""
+    Returns the :class:`~fbacodec.containers.stream.EncodedStream`: objectTypeIndication (1 or
+    2), the BIFSConfig bytes, the stream's timescale and one Sample per access unit (its time
+    and random-access flag from the AU).  ``use_names`` overrides every SceneReplace's useNames
+    (MP4Box ``-def``).  ``stats``: a :class:`BifsStats` that the encoder fills in (every bit
+    attributed, see the module notes)."""
     predictive = predictive or pmf_fields is not None
     cfg = config_for_stream(stream, use_names=bool(use_names), predictive=predictive,
                             node_id_bits=node_id_bits)
     enc = BifsEncoder(cfg, gpac_compat=gpac_compat, gpac_pad=gpac_pad, predictive=predictive,
                       pmf_fields=pmf_fields, pmf_intra_mode=pmf_intra_mode,
-                      normal_policy=normal_policy, collect_stats=collect_stats)
-    aus = []
+                      normal_policy=normal_policy, collect_stats=stats is not None)
+    samples = []
     for au in stream.access_units:
         if use_names is not None:
             cmds = [SceneReplace(c.root, c.routes, use_names) if isinstance(c, SceneReplace)
                     else c for c in au.commands]
             au = AccessUnit(au.time, cmds, au.is_rap)
-        aus.append(enc.encode_au(au))
-    if collect_stats and stats_out is not None:
-        stats_out.append(enc.stats)
-    return encode_bifs_config(cfg), cfg.version, aus
+        samples.append(Sample(int(au.time), enc.encode_au(au), bool(au.is_rap)))
+    if stats is not None:                # the caller's object, filled with the encoder's counts
+        vars(stats).update(vars(enc.stats))
+    return EncodedStream(cfg.version, encode_bifs_config(cfg), stream.timescale, samples)
 
 
-def decode_stream(dsi: bytes, oti: int, aus, *, timescale: int = 1000, gpac_compat: bool = False,
+def decode_stream(encoded: EncodedStream, *, gpac_compat: bool = False,
                   gpac_list_guard: bool | None = None,
                   max_depth: int = DEFAULT_MAX_DEPTH) -> BifsStream:
-    """Decode a whole stream: ``aus`` is a list of ``(time, bytes)`` (or ``(time, bytes,
-    is_rap)``) in decoding order."""
-    cfg = decode_bifs_config(dsi, oti)
+    """Decode a whole stream (its access units in decoding order) into a scene."""
+    cfg = decode_bifs_config(encoded.dsi, encoded.oti)
     dec = BifsDecoder(cfg, gpac_compat=gpac_compat, gpac_list_guard=gpac_list_guard,
                       max_depth=max_depth)
-    out = BifsStream(cfg, timescale=timescale)
-    for item in aus:
-        t, data = item[0], item[1]
-        au = dec.decode_au(data, t)
-        if len(item) > 2:
-            au.is_rap = bool(item[2])
+    out = BifsStream(cfg, timescale=encoded.timescale)
+    for sample in encoded.samples:
+        au = dec.decode_au(sample.data, sample.time)
+        au.is_rap = bool(sample.is_rap)
         out.access_units.append(au)
     return out
-

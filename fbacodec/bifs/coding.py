@@ -162,7 +162,12 @@ def _is_local(qp: Node) -> bool:
 # --------------------------------------------------------------------------------------------
 # state shared by encoder and decoder
 
-class _State:
+class CodingState:
+    """What a BIFS decoder and encoder keep while coding a stream (bifs.md §3-4): the config,
+    the DEF'd nodes by node ID, useNames, the global and the active QuantizationParameter, the
+    QP14 coordinate-count state, and the bit accounting.  Public because every coder of BIFS
+    access units shares it: the command-stream codec here and BIFS-Anim."""
+
     def __init__(self, config: BifsConfig, gpac_compat: bool, max_depth: int,
                  collect_stats: bool):
         if not config.is_command_stream:

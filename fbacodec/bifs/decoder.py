@@ -8,7 +8,7 @@ from ..errors import UnsupportedError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
-                     _in_ndt, _is_local, _State)
+                     _in_ndt, _is_local, CodingState)
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
@@ -26,7 +26,7 @@ class BifsDecoder:
     def __init__(self, config: BifsConfig, *, gpac_compat: bool = False,
                  gpac_list_guard: bool | None = None, max_depth: int = DEFAULT_MAX_DEPTH,
                  collect_stats: bool = False):
-        self.s = _State(config, gpac_compat, max_depth, collect_stats)
+        self.s = CodingState(config, gpac_compat, max_depth, collect_stats)
         self.config = config
         self.gpac_compat = gpac_compat
         self.gpac_list_guard = gpac_compat if gpac_list_guard is None else gpac_list_guard

@@ -8,7 +8,7 @@ from ..errors import EncodeError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NORMAL_HELP,
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
-                     _ndt_versions, _State)
+                     _ndt_versions, CodingState)
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
@@ -47,7 +47,7 @@ class BifsEncoder:
         if predictive and not config.use_predictive_mf_field:
             raise EncodeError("predictive MF fields need a BIFSv2Config with "
                               "usePredictiveMFField")
-        self.s = _State(config, gpac_compat, max_depth, collect_stats)
+        self.s = CodingState(config, gpac_compat, max_depth, collect_stats)
         self.config = config
         self.gpac_compat = gpac_compat
         self.gpac_pad = gpac_pad

@@ -33,14 +33,18 @@ class EncodedStream(NamedTuple):
     oti: int
     dsi: bytes
     timescale: int
-    samples: tuple[Sample, ...]
+    samples: list[Sample]
 
     @classmethod
     def of(cls, oti: int, dsi: bytes, samples: Iterable[Sample | tuple], timescale: int = 1000
            ) -> "EncodedStream":
-        """Build one from ``(time, data, is_rap)`` triples (or Samples)."""
-        return cls(int(oti), bytes(dsi), int(timescale),
-                   tuple(Sample(int(t), bytes(d), bool(r)) for t, d, r in samples))
+        """Build one from Samples, ``(time, data, is_rap)`` triples or ``(time, data)`` pairs (a
+        pair is a random access point when it is the first access unit, as a stream starts)."""
+        out = []
+        for k, item in enumerate(samples):
+            t, d, *rest = item
+            out.append(Sample(int(t), bytes(d), bool(rest[0]) if rest else k == 0))
+        return cls(int(oti), bytes(dsi), int(timescale), out)
 
     @property
     def payloads(self) -> list[bytes]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -31,21 +32,43 @@ from .framesjson import FORMAT_NAME, parse_frames_json, read_frames_json, write_
 
 __all__ = ["BAP_DIALECTS", "FAP_DIALECTS", "KINDS", "decode_text", "parse_bap", "parse_fap", "parse_frames_json",
            "read_animation", "read_bap", "read_fap", "read_frames_json", "rebase_frames",
-           "sniff_kind", "write_animation", "write_bap", "write_fap", "write_frames_json"]
+           "sniff_kind", "ascii_kind", "write_animation", "animation_output_files", "write_bap", "write_fap", "write_frames_json"]
 
 KINDS = ("fap", "bap", "frames")
 _EXTENSIONS = {".fap": "fap", ".bap": "bap", ".json": "frames"}
 
 
-def sniff_kind(text: str, filename: str | None = None) -> str:
-    """``"fap"``, ``"bap"`` or ``"frames"`` from the content of a file.
+def ascii_kind(text: str, filename: str | None = None) -> str | None:
+    """``"fap"`` or ``"bap"`` for text laid out as an ASCII FAP/BAP file, else None.
 
-    JSON with ``"format": "fbacodec-frames"`` is frames; other JSON is a ParseError (a scene JSON
-    says ``"fbacodec-scene"``).  A text file's kind is decided by its first mask line: FAP files
-    have 68/69 flags, BAP files 186/295/296; without frames, by the header's version (3.x: BAP,
-    2.0/2.2: FAP); Greta writes "2.1" for both, so a frame-less 2.1 file falls back on the
-    extension, then on FAP.
+    A text file's kind is decided by its first mask line: FAP files have 68/69 flags, BAP files
+    186/295/296 (any count up to 120 reads as FAP, more as BAP: the liberal reader then says
+    what is wrong); without frames, by the header's version (3.x: BAP, 2.0/2.2: FAP); Greta
+    writes "2.1" for both, so a frame-less 2.1 file falls back on the extension, then on FAP.
+    The header must start with a version number.
     """
+    lines, _ = content_lines(text)
+    if not lines or not lines[0].tokens:
+        return None
+    if not re.fullmatch(r"\d+(\.\d+)*", lines[0].tokens[0]):
+        return None
+    if len(lines) >= 2:
+        return "fap" if len(lines[1].tokens) <= 120 else "bap"
+    v = lines[0].tokens[0]
+    if v.startswith("3."):
+        return "bap"
+    if v in ("2.0", "2.2"):
+        return "fap"
+    if filename and Path(filename).suffix.lower() == ".bap":
+        return "bap"
+    return "fap"
+
+
+def sniff_kind(text: str, filename: str | None = None) -> str:
+    """``"fap"``, ``"bap"`` or ``"frames"`` from the content of a file (:func:`ascii_kind` for
+    text; JSON with ``"format": "fbacodec-frames"`` is frames, other JSON a ParseError: a scene
+    JSON says ``"fbacodec-scene"``).  Text that is neither reads as FAP (the FAP reader then
+    says where it goes wrong)."""
     src = filename or "<input>"
     stripped = text.lstrip("\ufeff \t\r\n")
     if stripped.startswith("{"):
@@ -58,23 +81,11 @@ def sniff_kind(text: str, filename: str | None = None) -> str:
             return "frames"       # invalid JSON: let the frames reader say where
         raise ParseError(f"JSON with \"format\": {json.dumps(fmt)[:40]} is not animation frames "
                          f"(expected \"format\": \"{FORMAT_NAME}\")", source=src)
-    lines, _ = content_lines(text)
-    if len(lines) >= 2:
-        n = len(lines[1].tokens)
-        if n <= 120:
-            return "fap"
-        return "bap"
-    if lines and lines[0].tokens:
-        v = lines[0].tokens[0]
-        if v.startswith("3."):
-            return "bap"
-        if v in ("2.0", "2.2"):
-            return "fap"
-    if filename:
-        ext = _EXTENSIONS.get(Path(filename).suffix.lower())
-        if ext in ("fap", "bap"):
-            return ext
-    return "fap"
+    kind = ascii_kind(text, filename)
+    if kind is None and filename:
+        kind = _EXTENSIONS.get(Path(filename).suffix.lower())
+        kind = kind if kind in ("fap", "bap") else None
+    return kind or "fap"
 
 
 def _is_path(path_or_text) -> bool:
@@ -137,3 +148,42 @@ def rebase_frames(track: FapTrack | BapTrack) -> FapTrack | BapTrack:
               if isinstance(getattr(track, f.name), np.ndarray)}
     copies["frame_numbers"] = track.frame_numbers - (track.frame_numbers[0] if track.nframes else 0)
     return dataclasses.replace(track, **copies)
+
+
+def animation_output_files(animation: Animation, kind: str, path: str, *,
+                           dialect: str | None = None, bap_path: str | None = None,
+                           fap_path: str | None = None, bap_dialect: str = "3.2"
+                           ) -> list[tuple[str, str]]:
+    """The files that hold a decoded animation written as ``kind`` at ``path``:
+    ``[(path, text), ...]``, the main output first (nothing written).
+
+    ``frames`` holds face and body in one file.  A ``fap`` output of an animation that also has
+    a body puts the body beside it as a ``.bap`` (``bap_path``, default: the same name with
+    ``.bap``; dialect ``bap_dialect``), a ``bap`` output the face beside it as a ``.fap``
+    (``fap_path``).  On stdout (``-``) such an animation needs ``frames`` or an explicit path
+    for the other track."""
+    if kind == "frames":
+        return [(path, write_animation(animation, "frames", dialect))]
+    if kind not in ("fap", "bap"):
+        raise ValueError(f"unknown animation kind {kind!r}")
+    main, other = ((animation.face, animation.body) if kind == "fap"
+                   else (animation.body, animation.face))
+    if main is None:
+        has = "body (BAPs)" if kind == "fap" else "face (FAPs)"
+        want = "face (FAPs)" if kind == "fap" else "body (BAPs)"
+        raise EncodeError(f"the stream has no {want} track, only a {has} one: write "
+                          f".{'bap' if kind == 'fap' else 'fap'} or .json")
+    outputs = [(path, write_animation(main, kind, dialect))]
+    if other is not None:
+        other_ext = ".bap" if kind == "fap" else ".fap"
+        other_path = bap_path if kind == "fap" else fap_path
+        if other_path is None:
+            if path == "-":
+                raise EncodeError(f"the stream has face and body: on stdout write JSON "
+                                  f"(--format json) or give --{other_ext[1:]}-out FILE{other_ext}")
+            other_path = str(Path(path).with_suffix(other_ext))
+        if other_path == path:
+            raise EncodeError(f"{other_path}: the face and the body cannot go to the same file")
+        outputs.append((other_path, write_animation(other, other_ext[1:],
+                                                    bap_dialect if kind == "fap" else "2.1")))
+    return outputs

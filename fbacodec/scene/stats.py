@@ -36,7 +36,8 @@ from __future__ import annotations
 import copy
 from typing import Any, Iterable
 
-from ..bifs.codec import BifsDecoder, encode_stream
+from ..bifs.codec import BifsDecoder, BifsStats, encode_stream
+from ..containers.stream import EncodedStream
 from ..bifs.config import decode_bifs_config
 from .model import BifsStream
 from ..errors import FbaCodecError
@@ -72,29 +73,27 @@ def _command_name(cmd) -> str:
     return type(cmd).__name__
 
 
-def bifs_stats(dsi: bytes, oti: int, aus: Iterable, *, file_bits: int | None = None,
-               timescale: int = 1000, compare_plain: bool = True,
-               gpac_compat: bool = False) -> dict:
-    """Statistics of a BIFS stream: config ``dsi``/``oti``, ``aus`` = [(time, bytes[, rap])].
+def bifs_stats(encoded: EncodedStream, *, file_bits: int | None = None,
+               compare_plain: bool = True, gpac_compat: bool = False) -> dict:
+    """Statistics of a BIFS stream (an :class:`~fbacodec.containers.stream.EncodedStream`).
 
     ``file_bits``: the size of the file the stream came from, in bits (default: the AUs plus the
     config); the difference to the AUs is the container overhead.  ``compare_plain``: for a
     stream with predictive MF fields, re-encode the decoded scene without them to measure what
     they save.  Bad streams raise the decoder's typed errors.
     """
-    aus = [tuple(a) for a in aus]
+    dsi, oti, timescale = encoded.dsi, encoded.oti, encoded.timescale
+    aus = encoded.samples
     cfg = decode_bifs_config(bytes(dsi), oti)
     dec = BifsDecoder(cfg, gpac_compat=gpac_compat, collect_stats=True)
     stream = BifsStream(cfg, timescale=timescale)
     records = []
     deform_bits = 0
-    for k, item in enumerate(aus):
-        t, data = item[0], item[1]
+    for k, (t, data, is_rap) in enumerate(aus):
         before = _snapshot(dec.stats)
         first_span = len(dec.stats.node_spans)
         au = dec.decode_au(data, t)
-        if len(item) > 2:
-            au.is_rap = bool(item[2])
+        au.is_rap = bool(is_rap)
         stream.access_units.append(au)
         after = _snapshot(dec.stats)
         d = {key: after[key] - before[key] for key in after}
@@ -141,15 +140,14 @@ def _predictive_report(stream: BifsStream, dec: BifsDecoder, au_bits: int,
     if not compare_plain:
         return out
     try:
-        stats_out: list = []
+        pst = BifsStats()
         plain = copy.deepcopy(stream)
-        _, _, plain_aus = encode_stream(plain, predictive=False, gpac_compat=gpac_compat,
-                                        collect_stats=True, stats_out=stats_out)
+        plain_aus = encode_stream(plain, predictive=False, gpac_compat=gpac_compat,
+                                  stats=pst).payloads
     except FbaCodecError as e:
         out["plain_error"] = str(e)
         return out
     plain_bits = 8 * sum(len(a) for a in plain_aus)
-    pst = stats_out[0] if stats_out else None
     for key, v in fields.items():
         t, f = key.split(".", 1)
         # what this stream spends on every instance of the field vs the plain re-encoding

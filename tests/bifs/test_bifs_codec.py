@@ -8,6 +8,7 @@ import random
 import pytest
 from bitarray import bitarray
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import nodetables as nt
 from fbacodec.bifs import quant as Q
 from fbacodec.bifs.codec import (BifsDecoder, BifsEncoder, decode_stream, encode_stream)
@@ -39,9 +40,10 @@ def stream(*aus, **cfg) -> BifsStream:
 
 
 def roundtrip(st: BifsStream, **opts):
-    dsi, oti, out = encode_stream(st, **opts)
-    dec = decode_stream(dsi, oti, [(au.time, d, au.is_rap) for au, d in
-                                   zip(st.access_units, out)])
+    _es = encode_stream(st, **opts)
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
+    dec = decode_stream(EncodedStream.of(oti, dsi, [(au.time, d, au.is_rap) for au, d in
+                                   zip(st.access_units, out)]))
     return dec, out
 
 
@@ -370,7 +372,8 @@ def face_scene():
 
 def face_au():
     st = face_scene()
-    dsi, oti, out = encode_stream(st)
+    _es = encode_stream(st)
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
     return decode_bifs_config(dsi, oti), out[0]
 
 
@@ -425,7 +428,7 @@ def test_specific_errors():
     st = stream([SceneReplace(Node("Group", {"children": [
         Node("Face", {"fit": Node("FIT", node_id=1)})]}))])
     d = BifsDecoder(cfg)
-    d.decode_au(encode_stream(st, node_id_bits=3)[2][0])
+    d.decode_au(encode_stream(st, node_id_bits=3).payloads[0])
     w = BitWriter()
     w.write(2, 2); w.write(1, 2); w.write(0, 3); w.write(0, 4)  # FieldReplace FIT.FAPs  # noqa
     w.write(0, 1); w.write(0, 1); w.write(31, 5); w.write((1 << 31) - 1, 31)  # noqa: E702
@@ -435,7 +438,7 @@ def test_specific_errors():
     g = Node("Group", {"children": [Node("Face", {"fit": Node("FIT", node_id=2)})]},
              node_id=1)
     d2 = BifsDecoder(cfg)
-    d2.decode_au(encode_stream(stream([SceneReplace(g)]), node_id_bits=3)[2][0])
+    d2.decode_au(encode_stream(stream([SceneReplace(g)]), node_id_bits=3).payloads[0])
     w = BitWriter()
     w.write(0, 2); w.write(0, 2); w.write(0, 3); w.write(3, 2)  # noqa: E702
     w.write(1, 1); w.write(1, 3); w.write(0, 1)                  # noqa: E702 USE 2 (FIT)
@@ -495,12 +498,13 @@ def test_gpac_pad_appends_a_byte_when_the_last_list_flag_is_in_the_last_byte():
     for n in range(1, 40):
         st = stream([SceneReplace(Node("Group", {"children": [
             Node("WorldInfo", {"info": ["x" * n]})]}))])
-        plain = encode_stream(st)[2][0]
-        padded = encode_stream(st, gpac_pad=True)[2][0]
+        plain = encode_stream(st).payloads[0]
+        padded = encode_stream(st, gpac_pad=True).payloads[0]
         assert padded in (plain, plain + b"\x00")
         if padded != plain:
             hits += 1
-        cfg = decode_bifs_config(*encode_stream(st)[:2])
+        es = encode_stream(st)
+        cfg = decode_bifs_config(es.dsi, es.oti)
         # with GPAC's guard, the padded AU decodes to the intended scene
         g = BifsDecoder(cfg, gpac_list_guard=True).decode_au(padded)
         assert diff_nodes(g.commands[0].root, st.access_units[0].commands[0].root,
@@ -529,8 +533,9 @@ def test_vector_mode_local_qp_quirk():
             position3DMax=(1.0,) * 3, position3DNbBits=4)
     kids = [ql] + [Node("Transform", {"translation": p}) for _ in range(7)]
     st = stream([SceneReplace(Node("Group", {"children": kids}))])
-    dsi, oti, out = encode_stream(st)
-    dec = decode_stream(dsi, oti, [(0, out[0])])
+    _es = encode_stream(st)
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
+    dec = decode_stream(EncodedStream.of(oti, dsi, [(0, out[0], True)]))
     ch = dec.access_units[0].commands[0].root.fields["children"]
     rec4 = tuple(Q.dequantize(Q.quantize(c, -1, 1, 4), -1, 1, 4) for c in p)
     assert ch[1].fields["translation"] == rec4
@@ -538,7 +543,7 @@ def test_vector_mode_local_qp_quirk():
     # GPAC's decoder keeps the local QP for every following sibling of a vector-coded field:
     # it reads the plain 32-bit floats of ch[2:] as 4-bit codes and goes astray
     try:
-        g = decode_stream(dsi, oti, [(0, out[0])], gpac_compat=True)
+        g = decode_stream(EncodedStream.of(oti, dsi, [(0, out[0], True)]), gpac_compat=True)
     except FbaCodecError:
         return
     assert diff(st, g, names=False, config=False) is not None
@@ -616,8 +621,9 @@ def test_negative_zero_is_sent_unless_gpac_compat():
     def decoded_fields(compat):
         s = BifsStream(BifsConfig(), [AccessUnit(0, [SceneReplace(Node("Group", {"children": [
             Node("Transform", {"translation": (0.0, -0.0, 0.0)})]}))])])
-        dsi, oti, aus = encode_stream(s, gpac_compat=compat)
-        d = decode_stream(dsi, oti, [(0, aus[0])])
+        _es = encode_stream(s, gpac_compat=compat)
+        dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
+        d = decode_stream(EncodedStream.of(oti, dsi, [(0, aus[0], True)]))
         return d.access_units[0].commands[0].root.fields["children"][0].fields
     got = decoded_fields(False)["translation"]
     assert repr(got) == "(0.0, -0.0, 0.0)"

@@ -10,11 +10,12 @@ from pathlib import Path
 
 import pytest
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import quant as Q
 from fbacodec.bifs.codec import BifsDecoder, decode_stream, encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import decode_bifs_config, iter_scene_nodes
-from fbacodec.containers.bifsfile import read_nhnt
+from fbacodec.containers.nhnt import read_nhnt
 from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 
 P = SHARED / "vectors" / "gpac-pmf"
@@ -67,7 +68,7 @@ def _params(pf):
 def test_pmf_vector_reencodes_to_the_same_bytes(name):
     oti, dsi, ts, aus = read_nhnt(P / name)
     j = json.loads((P / f"{name}.json").read_text())
-    st = decode_stream(dsi, oti, aus, timescale=ts)
+    st = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     nodes = iter_scene_nodes(st.access_units[0].commands[0].root)
     pmf = {}
     for pf in j["pmf_fields"]:
@@ -75,7 +76,8 @@ def test_pmf_vector_reencodes_to_the_same_bytes(name):
         node.fields[pf["field"]] = [_expect(v) for v in pf["input"]]
         pmf[(node.node_id, pf["field"])] = _params(pf)
     st.config.node_id_bits = 0
-    d2, oti2, out = encode_stream(st, pmf_fields=pmf)
+    _es = encode_stream(st, pmf_fields=pmf)
+    d2, oti2, out = _es.dsi, _es.oti, _es.payloads
     assert (d2, oti2) == (dsi, oti)
     pad = bytes.fromhex(j["trailing_pad_hex"])
     assert out[0] + pad == aus[0][1]
@@ -95,8 +97,9 @@ def _pmf_scene(n=40, with_index=True, carrier=False):
 
 
 def _roundtrip(st, **opts):
-    dsi, oti, out = encode_stream(st, **opts)
-    return decode_stream(dsi, oti, [(0, out[0])]), out, decode_bifs_config(dsi, oti)
+    _es = encode_stream(st, **opts)
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
+    return decode_stream(EncodedStream.of(oti, dsi, [(0, out[0], True)])), out, decode_bifs_config(dsi, oti)
 
 
 def test_automatic_pmf_roundtrip_and_qp14_rule():
@@ -125,6 +128,7 @@ def test_automatic_pmf_roundtrip_and_qp14_rule():
 
 def test_predictive_flag_off_writes_isPredictive_zero():
     st = _pmf_scene(with_index=True)
-    dsi, oti, out = encode_stream(st, predictive=True, pmf_fields={})
-    dec = decode_stream(dsi, oti, [(0, out[0])])
+    _es = encode_stream(st, predictive=True, pmf_fields={})
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
+    dec = decode_stream(EncodedStream.of(oti, dsi, [(0, out[0], True)]))
     assert diff(st, dec, names=False, config=False, rel_tol=None, abs_tol=1.0 / 511) is None

@@ -8,8 +8,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from bifs_scene_strategies import streams
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import quant as Q
-from fbacodec.bifs.codec import decode_stream, encode_stream
+from fbacodec.bifs.codec import BifsStats, decode_stream, encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import iter_scene_nodes
 from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
@@ -20,9 +21,10 @@ SETTINGS = settings(max_examples=60, deadline=None,
 
 
 def roundtrip(st_, **opts):
-    dsi, oti, out = encode_stream(st_, **opts)
-    return decode_stream(dsi, oti, [(au.time, d, au.is_rap) for au, d in
-                                    zip(st_.access_units, out)], timescale=st_.timescale)
+    _es = encode_stream(st_, **opts)
+    dsi, oti, out = _es.dsi, _es.oti, _es.payloads
+    return decode_stream(EncodedStream.of(oti, dsi, [(au.time, d, au.is_rap) for au, d in
+                                    zip(st_.access_units, out)], st_.timescale))
 
 
 @SETTINGS
@@ -108,13 +110,13 @@ def test_quantised_values_are_the_quantisers_reconstruction(case):
     fit = face.fields["fit"]
     assert fit.fields["FAPs"] == faps            # category 13 under the QP: exact
     # a local QP covers the next sibling only: the Face's FIT.FAPs is then plain 32-bit
-    out: list = []
-    encode_stream(s, collect_stats=True, stats_out=out)
+    st = BifsStats()
+    encode_stream(s, stats=st)
     n = len(faps)
     head = 2 if n <= 6 else 2 + 5 + n.bit_length()
     flags = n + 1 if n <= 6 else 0
     per = 32 if is_local else 7
-    assert out[0].fields[("FIT", "FAPs")] == head + flags + n * per
+    assert st.fields[("FIT", "FAPs")] == head + flags + n * per
 
 
 def _tame_qps(s):
@@ -141,11 +143,12 @@ def test_random_scenes_with_qps_reencode_identically(s):
     so that out-of-range integers are truncated like GPAC does rather than refused)."""
     _tame_qps(s)
     try:
-        dsi, oti, out = encode_stream(s, gpac_compat=True)
+        _es = encode_stream(s, gpac_compat=True)
+        dsi, oti, out = _es.dsi, _es.oti, _es.payloads
     except EncodeError as e:
         # a quantised index field with no coordinate count stored is not codable at all
         assert "coordinate count" in str(e) or "4.7" in str(e) or "bits" in str(e)
         assume(False)
-    dec = decode_stream(dsi, oti, [(0, out[0])])
+    dec = decode_stream(EncodedStream.of(oti, dsi, [(0, out[0], True)]))
     dec.config.node_id_bits = 0
-    assert encode_stream(dec, gpac_compat=True)[2] == out
+    assert encode_stream(dec, gpac_compat=True).payloads == out

@@ -11,12 +11,13 @@ from pathlib import Path
 import pytest
 from bitarray import bitarray
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import quant as Q
 from fbacodec.scene.bt import read_bt
 from fbacodec.bifs.codec import BifsDecoder, decode_stream, encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import config_for_stream, decode_bifs_config, encode_bifs_config
-from fbacodec.containers.bifsfile import nhnt_bytes, read_nhnt
+from fbacodec.containers.nhnt import nhnt_bytes, read_nhnt
 from fbacodec.scene.model import FieldReplace, NodeInsert, NodeReplace, SceneReplace
 from fbacodec.errors import EncodeError
 
@@ -81,7 +82,7 @@ def test_dsi_bits_of_section_1():
 
 def test_decode_face_noqp_equals_source():
     oti, dsi, ts, aus = gpac("fba_face_noqp")
-    dec = decode_stream(dsi, oti, aus, timescale=ts)
+    dec = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     assert diff(source("fba_face_noqp"), dec, defaults=True, names=False) is None
     # and it is what GPAC itself decodes
     assert diff(gpac_decode("fba_face_noqp"), dec, defaults=True, names=False,
@@ -102,7 +103,7 @@ def test_decode_face_noqp_equals_source():
 
 def test_decode_face_def_names():
     oti, dsi, ts, aus = gpac("fba_face_def")
-    dec = decode_stream(dsi, oti, aus, timescale=ts)
+    dec = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     exp = source("fba_face_def")
     exp.access_units[0].commands[0].use_names = True
     assert diff(exp, dec, defaults=True, names=True) is None
@@ -145,7 +146,7 @@ def _quantised_face_expectation(st):
 
 def test_decode_face_qp_quantised_values_and_qp14_truncation():
     oti, dsi, ts, aus = gpac("fba_face_qp")
-    dec = decode_stream(dsi, oti, aus, timescale=ts)
+    dec = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     exp, (fpc, head, coord) = _quantised_face_expectation(source("fba_face_qp"))
     assert diff(exp, dec, defaults=True, names=False) is None
     # the step: values are within half a step of the source, and not all exact
@@ -161,14 +162,14 @@ def test_decode_face_qp_quantised_values_and_qp14_truncation():
     assert ifs.fields["coordIndex"] == [0, 1, 0, -1, 1, 2, 0, -1, 2, -1, 0, -1, -1, 0, 0, -1]
     # GPAC decodes the same (incl. the truncation); its dump prints 6 digits
     for compat in (False, True):
-        d = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=compat)
+        d = decode_stream(EncodedStream.of(oti, dsi, aus, ts), gpac_compat=compat)
         assert diff(gpac_decode("fba_face_qp"), d, defaults=True, names=False, config=False,
                     rel_tol=1e-5, abs_tol=1e-6) is None
 
 
 def test_decode_body_intended_and_gpac_list_bug():
     oti, dsi, ts, aus = gpac("fba_body")
-    dec = decode_stream(dsi, oti, aus, timescale=ts)
+    dec = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     st = source("fba_body")
     root = st.access_units[0].commands[0].root
     larm = root.fields["children"][1].fields["bdp"].fields["bodySceneGraph"][0]
@@ -183,7 +184,7 @@ def test_decode_body_intended_and_gpac_list_bug():
     assert au2[0].new.fields["secondVertexIdList"] == [2, 3]
     # the end-of-AU guard of §3.6: the list end flag at bit 250 of 256 is not read, and GPAC
     # invents "INSERT AT N0.children[0] NULL" (fba_body_dec.bt)
-    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True)
+    g = decode_stream(EncodedStream.of(oti, dsi, aus, ts), gpac_compat=True)
     bogus = g.access_units[2].commands[1]
     assert isinstance(bogus, NodeInsert) and (bogus.target, bogus.node, bogus.position) == \
         (1, None, 0)
@@ -194,7 +195,7 @@ def test_decode_body_intended_and_gpac_list_bug():
 def test_decode_qp_normals_intended_and_gpac():
     oti, dsi, ts, aus = gpac("qp_normals")
     # GPAC's decoder (unsigned sign bug) gives GPAC's dump
-    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True)
+    g = decode_stream(EncodedStream.of(oti, dsi, aus, ts), gpac_compat=True)
     assert diff(gpac_decode("qp_normals"), g, defaults=True, names=False, config=False,
                 rel_tol=1e-5, abs_tol=1e-6) is None
     vec = g.access_units[0].commands[0].root.fields["children"][1].fields["children"][0] \
@@ -202,7 +203,7 @@ def test_decode_qp_normals_intended_and_gpac():
     assert vec[2] == pytest.approx((0.346453, -0.871746, 0.346453), abs=2e-6)
     # the intended decoding of GPAC's (badly encoded) bits: every tangent is an extreme
     # code, so all components have the same magnitude; no garbage from negative tangents
-    d = decode_stream(dsi, oti, aus, timescale=ts)
+    d = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
     tr = d.access_units[0].commands[0].root.fields["children"][1]
     vec = tr.fields["children"][0].fields["geometry"].fields["normal"].fields["vector"]
     for v in vec:
@@ -219,15 +220,15 @@ def test_encode_matches_gpac_bytes(name):
     oti, dsi, ts, aus = gpac(name)
     _, opts = VECTORS[name]
     st = source(name)
-    d2, oti2, out = encode_stream(st, gpac_compat=True, **opts)
+    _es = encode_stream(st, gpac_compat=True, **opts)
+    d2, oti2, out = _es.dsi, _es.oti, _es.payloads
     assert (d2, oti2) == (dsi, oti)
     assert out == [a for _, a, _ in aus]
     if name not in COMPAT_ONLY:
-        assert encode_stream(st, **opts)[2] == out
+        assert encode_stream(st, **opts).payloads == out
     # NHNT triple byte-identical to MP4Box's export
-    nhnt, media, info = nhnt_bytes(oti2, d2, st.timescale,
-                                   [(au.time, a, au.is_rap) for au, a in
-                                    zip(st.access_units, out)])
+    nhnt, media, info = nhnt_bytes(EncodedStream.of(oti2, d2, [(au.time, a, au.is_rap) for au, a in
+                                    zip(st.access_units, out)], st.timescale))
     assert nhnt == (V / f"{name}.nhnt").read_bytes()
     assert media == (V / f"{name}.media").read_bytes()
     assert info == (V / f"{name}.info").read_bytes()
@@ -240,7 +241,8 @@ def test_encode_face_qp_default_refuses_qp14_truncation():
 
 def test_encode_qp_normals_default_writes_correct_bits():
     st = source("qp_normals")
-    _, _, out = encode_stream(st)
+    _es = encode_stream(st)
+    _, _, out = _es.dsi, _es.oti, _es.payloads
     gp = gpac("qp_normals")[3][0][1]
     assert out[0] != gp and len(out[0]) == len(gp)
     oti, dsi, _, _ = gpac("qp_normals")
@@ -276,7 +278,8 @@ def test_encode_refuses_normal_gpac_would_misread():
 # --- worked examples, §3.7 -------------------------------------------------------------------
 
 def test_worked_example_face_noqp_first_31_bits():
-    _, _, out = encode_stream(source("fba_face_noqp"))
+    _es = encode_stream(source("fba_face_noqp"))
+    _, _, out = _es.dsi, _es.oti, _es.payloads
     expect = ("11" "000000" "0" "0" "0" "001" "0" "1" "1" "0" "1" "0" "0" "110100" "0" "1" "1")
     assert len(expect) == 30
     assert bits(out[0]).startswith(expect)
@@ -290,7 +293,8 @@ def test_worked_example_body_au1():
     b = bits(aus[1][1])
     assert b[:2] == "10" and b[2:4] == "01" and b[4:7] == "010" and b[7:16] == "000000000"
     assert int(b[16:48], 2) == 200 and b[48] == "0"
-    _, _, out = encode_stream(source("fba_body"))
+    _es = encode_stream(source("fba_body"))
+    _, _, out = _es.dsi, _es.oti, _es.payloads
     assert out[1] == aus[1][1]
 
 
@@ -300,7 +304,7 @@ def test_gpac_compat_decode_equals_gpac_dump(name):
     """gpac_compat (sign bug, vector-mode local QPs, the end-of-AU list guard while no QP is
     active) reproduces GPAC's own decode of every vector."""
     oti, dsi, ts, aus = gpac(name)
-    g = decode_stream(dsi, oti, aus, timescale=ts, gpac_compat=True)
+    g = decode_stream(EncodedStream.of(oti, dsi, aus, ts), gpac_compat=True)
     ref = gpac_decode(name)
     if name == "fba_face_def":        # the dump's DEF names number the nodes differently
         ref = source(name)
@@ -314,17 +318,19 @@ def test_list_guard_only_outside_a_qp_scope():
     # last byte) under the QP: GPAC reads it, and so does the guard
     oti, dsi, ts, aus = gpac("fba_face_qp")
     assert 8 * len(aus[0][1]) == 2152
-    g = decode_stream(dsi, oti, aus, gpac_compat=True, gpac_list_guard=True)
-    assert diff(decode_stream(dsi, oti, aus), g, config=False) is None
+    g = decode_stream(EncodedStream.of(oti, dsi, aus), gpac_compat=True, gpac_list_guard=True)
+    assert diff(decode_stream(EncodedStream.of(oti, dsi, aus)), g, config=False) is None
     # without a QP the same situation is misread (fba_body AU 2); an appended byte cures it
     oti, dsi, ts, aus = gpac("fba_body")
     fixed = [(t, d + (b"\x00" if k == 2 else b""), r) for k, (t, d, r) in enumerate(aus)]
-    g = decode_stream(dsi, oti, fixed, gpac_compat=True)
+    g = decode_stream(EncodedStream.of(oti, dsi, fixed), gpac_compat=True)
     assert len(g.access_units[2].commands) == 1
     # gpac_pad adds exactly that byte, and none to fba_face_qp (whose flag is under a QP)
-    _, _, out = encode_stream(source("fba_body"), gpac_pad=True)
+    _es = encode_stream(source("fba_body"), gpac_pad=True)
+    _, _, out = _es.dsi, _es.oti, _es.payloads
     assert out == [d for _, d, _ in fixed]
-    _, _, out = encode_stream(source("fba_face_qp"), gpac_pad=True, gpac_compat=True)
+    _es = encode_stream(source("fba_face_qp"), gpac_pad=True, gpac_compat=True)
+    _, _, out = _es.dsi, _es.oti, _es.payloads
     assert out == [gpac("fba_face_qp")[3][0][1]]
 
 
@@ -334,8 +340,8 @@ PMF = SHARED / "vectors" / "gpac-pmf"
 @pytest.mark.skipif(not (PMF / "pmf_body_2000.nhnt").exists(), reason="PMF vectors absent")
 def test_pmf_body_2000_needs_its_appended_byte_under_the_guard():
     oti, dsi, ts, aus = read_nhnt(PMF / "pmf_body_2000")
-    ok = decode_stream(dsi, oti, aus)
-    assert diff(ok, decode_stream(dsi, oti, aus, gpac_compat=True), config=False) is None
+    ok = decode_stream(EncodedStream.of(oti, dsi, aus))
+    assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, aus), gpac_compat=True), config=False) is None
     cut = [(t, d[:-1], r) for t, d, r in aus]
-    assert diff(ok, decode_stream(dsi, oti, cut), config=False) is None
-    assert diff(ok, decode_stream(dsi, oti, cut, gpac_compat=True), config=False) is not None
+    assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut)), config=False) is None
+    assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut), gpac_compat=True), config=False) is not None

@@ -14,6 +14,7 @@ import pytest
 from bitarray import bitarray
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.bits import BitReader, BitWriter
 from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, UnsupportedError
 from fbacodec.bifs import quant as Q
@@ -554,7 +555,7 @@ def test_full_au_decode_and_reencode(name):
     from fbacodec.bifs.config import decode_bifs_config
     d, data = load(name)
     dsi = bytes.fromhex(d["bifs_config_hex"])
-    st_ = codec.decode_stream(dsi, d["oti"], [(0, data)])
+    st_ = codec.decode_stream(EncodedStream.of(d["oti"], dsi, [(0, data, True)]))
     nodes = _nodes(st_)
     for f in d["pmf_fields"]:
         node = next(n for n in nodes if n.node_id == f["defid"])
@@ -580,7 +581,7 @@ def test_full_au_automatic_round_trip(name):
     from fbacodec.bifs.config import decode_bifs_config
     d, data = load(name)
     dsi = bytes.fromhex(d["bifs_config_hex"])
-    st_ = codec.decode_stream(dsi, d["oti"], [(0, data)])
+    st_ = codec.decode_stream(EncodedStream.of(d["oti"], dsi, [(0, data, True)]))
     cfg = decode_bifs_config(dsi, d["oti"])
     enc = codec.BifsEncoder(cfg, predictive=True)
     out = enc.encode_au(st_.access_units[0])
@@ -588,7 +589,7 @@ def test_full_au_automatic_round_trip(name):
     k = padding_fix(bits, enc.pmf_segments, len(bits))
     assert k is not None
     out += b"\xff" * k
-    st2 = codec.decode_stream(dsi, d["oti"], [(0, out)])
+    st2 = codec.decode_stream(EncodedStream.of(d["oti"], dsi, [(0, out, True)]))
     n1, n2 = _nodes(st_), _nodes(st2)
     assert [n.type for n in n1] == [n.type for n in n2]
     for a, b in zip(n1, n2):

@@ -6,7 +6,8 @@ from __future__ import annotations
 from paths import TESTVECTORS
 from pathlib import Path
 
-from fbacodec.bifs import BifsDecoder, decode_bifs_config, read_bifs_file
+from fbacodec.bifs import BifsDecoder, decode_bifs_config
+from fbacodec.containers.bifsfile import read_bifs_file
 
 VECTORS = TESTVECTORS / "bifs"
 

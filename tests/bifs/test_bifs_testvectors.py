@@ -10,8 +10,10 @@ from pathlib import Path
 
 import pytest
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.scene.compare import diff
-from fbacodec.containers.bifsfile import read_bifs_file, read_bifs_stream, write_bifs_file
+from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file
+from fbacodec.scene.files import read_bifs_stream
 from fbacodec.scene.scenejson import scene_from_json, scene_to_json
 from fbacodec.scene.stats import bifs_stats
 from fbacodec.scene.files import encode_scene, parse_scene
@@ -55,7 +57,7 @@ def test_source_reencodes_to_same_bytes(name):
     kind = "bt" if src.suffix == ".bt" else "scene"
     stream, cfg, _ = parse_scene(src.read_bytes(), kind, str(src))
     oti, dsi, timescale, aus = encode_scene(stream, cfg, **e["encode_options"])
-    assert write_bifs_file(oti, dsi, timescale, aus) == (VECTORS / e["bifs"]).read_bytes()
+    assert write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale)) == (VECTORS / e["bifs"]).read_bytes()
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n.startswith("pmf_")])
@@ -63,7 +65,7 @@ def test_predictive_vectors_are_predictive(name):
     e = MANIFEST[name]
     oti, dsi, _, aus = read_bifs_file((VECTORS / e["bifs"]).read_bytes())
     assert oti == 2
-    st = bifs_stats(dsi, oti, aus)
+    st = bifs_stats(EncodedStream.of(oti, dsi, aus))
     p = st["predictive"]
     assert {"Coordinate.point", "TextureCoordinate.point", "IndexedFaceSet.coordIndex"} <= \
         set(p["fields"])

@@ -490,8 +490,8 @@ def test_json_inputs_are_told_apart_by_their_format_key(tmp_path):
 
 
 def test_no_binary_on_a_terminal(face_body, monkeypatch):
-    import fbacodec.cli as cli_module
-    monkeypatch.setattr(cli_module, "_stdout_is_terminal", lambda: True)
+    import fbacodec.fileio
+    monkeypatch.setattr(fbacodec.fileio, "_stdout_is_terminal", lambda: True)
     res = run("encode", face_body / "face.fap", "-o", "-")
     assert_bad_input(res, contains="terminal")
     assert res.stdout_bytes == b""

@@ -9,9 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from fbacodec.containers.bifsfile import (BIFS_MAGIC, nhnt_bytes, parse_nhnt, read_bifs_file,
-                                     read_bifs_stream, read_nhnt, write_bifs_file,
-                                     write_bifs_stream, write_nhnt)
+from fbacodec.containers.stream import EncodedStream
+from fbacodec.containers.bifsfile import BIFS_MAGIC, read_bifs_file, write_bifs_file
+from fbacodec.containers.nhnt import NHNT_PARTS, nhnt_bytes, parse_nhnt, read_nhnt
+from fbacodec.fileio import write_outputs
+from fbacodec.scene.files import read_bifs_stream, write_bifs_stream
 from fbacodec.scene.compare import diff
 from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, Node,
                                  SceneReplace)
@@ -24,7 +26,7 @@ AUS = [(0, b"\xc0\x01\x02", True), (40, b"", False), (40, b"\x90" * 300, False)]
 
 
 def test_layout_is_as_documented():
-    data = write_bifs_file(1, b"\x18\x20", 1000, AUS)
+    data = write_bifs_file(EncodedStream.of(1, b"\x18\x20", AUS, 1000))
     assert data[:8] == BIFS_MAGIC == b"FBABIFS\n"
     assert data[8:12] == bytes([1, 1, 0, 2]) and data[12:14] == b"\x18\x20"
     assert struct.unpack(">II", data[14:22]) == (1000, 3)
@@ -34,12 +36,12 @@ def test_layout_is_as_documented():
 
 
 def test_default_rap_flags():
-    data = write_bifs_file(2, b"\x44\x00\x40", 90000, [(0, b"a"), (5, b"b")])
+    data = write_bifs_file(EncodedStream.of(2, b"\x44\x00\x40", [(0, b"a"), (5, b"b")], 90000))
     assert read_bifs_file(data)[3] == [(0, b"a", True), (5, b"b", False)]
 
 
 def test_truncated_and_hostile_files():
-    data = write_bifs_file(1, b"\x18\x20", 1000, AUS)
+    data = write_bifs_file(EncodedStream.of(1, b"\x18\x20", AUS, 1000))
     for n in range(len(data)):
         with pytest.raises(BitstreamError):
             read_bifs_file(data[:n])
@@ -68,11 +70,11 @@ def test_truncated_and_hostile_files():
 
 def test_writer_refuses_bad_input():
     with pytest.raises(EncodeError):
-        write_bifs_file(3, b"", 1000, AUS)
+        write_bifs_file(EncodedStream.of(3, b"", AUS, 1000))
     with pytest.raises(EncodeError):
-        write_bifs_file(1, b"", 0, AUS)
+        write_bifs_file(EncodedStream.of(1, b"", AUS, 0))
     with pytest.raises(EncodeError, match="before"):
-        write_bifs_file(1, b"", 1000, [(5, b"a"), (4, b"b")])
+        write_bifs_file(EncodedStream.of(1, b"", [(5, b"a"), (4, b"b")], 1000))
 
 
 def test_stream_roundtrip_through_bifs_file():
@@ -97,16 +99,17 @@ def test_nhnt_read_write_identical_to_gpac(base, tmp_path):
         if p.exists():
             assert p.read_bytes() == au
     out = tmp_path / "x"
-    write_nhnt(out, oti, dsi, ts, aus)
+    write_outputs(zip([str(out) + ext for ext in NHNT_PARTS],
+                      nhnt_bytes(EncodedStream.of(oti, dsi, aus, ts))))
     for ext in (".nhnt", ".media", ".info"):
         assert (tmp_path / f"x{ext}").read_bytes() == base.with_suffix(ext).read_bytes()
     # and through the .bifs container
-    assert read_bifs_file(write_bifs_file(oti, dsi, ts, aus)) == (oti, dsi, ts, aus)
+    assert read_bifs_file(write_bifs_file(EncodedStream.of(oti, dsi, aus, ts))) == (oti, dsi, ts, aus)
 
 
 def test_nhnt_hostile():
-    nhnt, media, info = nhnt_bytes(1, b"\x18\x20", 1000, AUS)
-    assert parse_nhnt(nhnt, media, info) == (1, b"\x18\x20", 1000, AUS)
+    nhnt, media, info = nhnt_bytes(EncodedStream.of(1, b"\x18\x20", AUS, 1000))
+    assert parse_nhnt(nhnt, media, info) == EncodedStream.of(1, b"\x18\x20", AUS, 1000)
     with pytest.raises(BitstreamError):
         parse_nhnt(nhnt, media[:-1], info)
     with pytest.raises(BitstreamError):

@@ -23,10 +23,13 @@ from bitarray import bitarray
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.animation import Animation, FapTrack
 from fbacodec.bifs import (BifsDecoder, BifsEncoder, config_for_stream, decode_bifs_config,
-                           decode_stream, encode_bifs_config, parse_nhnt, read_bifs_file,
-                           read_bifs_stream, write_bifs_file)
+                           decode_stream, encode_bifs_config)
+from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file
+from fbacodec.containers.nhnt import parse_nhnt
+from fbacodec.scene.files import read_bifs_stream
 from fbacodec.scene.bt import read_bt
 from fbacodec.bifs.predictive import PmfContext, decode_predictive_mf
 from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
@@ -241,7 +244,7 @@ def test_bifs_access_units_truncated_flipped():
     for name, oti, dsi, aus in _gpac_streams():
         for t, au, _ in aus:
             def dec(d):
-                decode_stream(dsi, oti, [(t, d)])
+                decode_stream(EncodedStream.of(oti, dsi, [(t, d, True)]))
             step = max(1, len(au) // 60)
             for n in range(0, len(au), step):
                 survive(dec, au[:n], f"{name} AU@{t}[:{n}]")
@@ -350,7 +353,7 @@ def test_bifs_file_truncated_and_flipped(path):
 
 
 def test_bifs_file_sizes_beyond_the_file():
-    good = write_bifs_file(1, b"\x00\x10\x00\x00", 1000, [(0, b"\x40\x00", True)])
+    good = write_bifs_file(EncodedStream.of(1, b"\x00\x10\x00\x00", [(0, b"\x40\x00", True)], 1000))
     assert read_bifs_file(good)[3] == [(0, b"\x40\x00", True)]
     dsi_huge = good[:10] + b"\xff\xff" + good[12:]
     count_huge = bytearray(good)
@@ -370,8 +373,8 @@ def test_bifs_file_random(data):
 
 
 def test_nhnt_offsets_and_sizes_beyond_the_media():
-    from fbacodec.bifs import nhnt_bytes
-    nhnt, media, info = nhnt_bytes(1, b"\x00\x10\x00\x00", 1000, [(0, b"\x40\x00", True)])
+    from fbacodec.containers.nhnt import nhnt_bytes
+    nhnt, media, info = nhnt_bytes(EncodedStream.of(1, b"\x00\x10\x00\x00", [(0, b"\x40\x00", True)], 1000))
     assert parse_nhnt(nhnt, media, info)[3][0][1] == b"\x40\x00"
     for label, off, patch in (("size", 24, b"\xff\xff\xff"), ("offset", 28, b"\xff\xff\xff\xf0")):
         bad = nhnt[:off] + patch + nhnt[off + len(patch):]

@@ -10,18 +10,21 @@ from types import SimpleNamespace
 
 import pytest
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.scene.bt import write_bt
 from fbacodec.bifs.codec import encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file
 from fbacodec.bits import BitWriter
-from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, FbaCodecError, ParseError
+from fbacodec.errors import (BitstreamError, EncodeError, EndOfStreamError, FbaCodecError,
+                             OutputError, ParseError)
 from fbacodec.models import synthetic_body, synthetic_face
 from fbacodec.scene import files as bt_tool
 from fbacodec.scene.stats import (DEFORMATION_NODES, check_groups, format_bifs_stats,
                                        stats_from_collector)
-from fbacodec.scene.files import (SceneFileError, cli_decode, cli_encode, cli_stats,
-                                      load_scene, save_scene, scene_stats)
+from fbacodec.scene.files import SceneFileError, load_scene, save_scene, scene_stats, stats_of_bytes
+from fbacodec.io import FORMATS, Input
+from fbacodec.cli import scene as cli_scene
 
 GPAC = SHARED / "vectors" / "gpac"
 needs_gpac = pytest.mark.skipif(not GPAC.is_dir(), reason="../shared/vectors/gpac not present")
@@ -30,8 +33,22 @@ DSI_V1 = bytes.fromhex("1820")           # nodeIDbits 3, command stream (fba_fac
 
 
 def _inp(path: Path, kind: str):
-    """What the CLI hands to the tool (fbacodec.cli.Input's attributes)."""
-    return SimpleNamespace(path=str(path), name=str(path), data=path.read_bytes(), kind=kind)
+    """What the CLI hands to its scene functions: an input read whole, of a known format."""
+    return Input(str(path), str(path), path.read_bytes(), FORMATS[kind])
+
+
+def cli_encode(inputs, output, options):
+    (inp,) = inputs
+    return cli_scene.encode(inp, output, **options)
+
+
+def cli_decode(inp, output, fmt=None):
+    return cli_scene.decode(inp, output, fmt, gpac_compat=False)
+
+
+def cli_stats(inp, as_json):
+    st = stats_of_bytes(inp.data, inp.kind, inp.name, inp.path)
+    return st if as_json else format_bifs_stats(st, inp.name)
 
 
 def _files(d: Path) -> set[str]:
@@ -72,7 +89,8 @@ def test_synthetic_face_through_bt_json_bifs(tmp_path):
     s1, c1, _ = load_scene(bt)
     a = tmp_path / "a.bifs"
     save_scene(s1, c1, a)
-    dsi, oti, aus = encode_stream(face)
+    _es = encode_stream(face)
+    dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
     assert read_bifs_file(a.read_bytes())[3][0][1] == aus[0]     # BT text lost nothing
     s2, c2, _ = load_scene(a)
     save_scene(s2, c2, tmp_path / "a.json")
@@ -119,9 +137,9 @@ def test_nhnt_missing_media(tmp_path):
     stream = synthetic_body()
     save_scene(stream, None, tmp_path / "b.nhnt")
     os.unlink(tmp_path / "b.media")
-    with pytest.raises(SceneFileError, match=r"b\.media: missing"):
+    with pytest.raises(FbaCodecError, match=r"b\.media: missing"):
         load_scene(tmp_path / "b.nhnt")
-    with pytest.raises(SceneFileError, match="media"):
+    with pytest.raises(FbaCodecError, match="media"):
         cli_stats(_inp(tmp_path / "b.nhnt", "nhnt"), True)
 
 
@@ -137,7 +155,7 @@ def test_nhnt_all_or_nothing(tmp_path, monkeypatch):
         return real(src, dst)
 
     monkeypatch.setattr(bt_tool.os, "replace", failing_replace)
-    with pytest.raises(OSError):
+    with pytest.raises(OutputError, match="No space left"):
         save_scene(stream, None, tmp_path / "b.nhnt")
     assert _files(tmp_path) == set()                 # first rename rolled back, temps removed
 
@@ -236,8 +254,9 @@ def test_stats_of_text_scene_encodes_first(tmp_path):
     (tmp_path / "f.json").write_text(json.dumps(__import__(
         "fbacodec.scene.scenejson", fromlist=["x"]).scene_to_json(face)))
     st = cli_stats(_inp(tmp_path / "f.json", "scene"), True)
-    dsi, oti, aus = encode_stream(face)
-    assert st["total_bits"] == 8 * len(write_bifs_file(oti, dsi, 1000, [(0, aus[0], True)]))
+    _es = encode_stream(face)
+    dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
+    assert st["total_bits"] == 8 * len(write_bifs_file(EncodedStream.of(oti, dsi, [(0, aus[0], True)], 1000)))
     assert isinstance(cli_stats(_inp(tmp_path / "f.json", "scene"), False), str)
 
 
@@ -276,7 +295,7 @@ def _scene_replace_prefix(w: BitWriter) -> None:
 
 
 def _bifs_file(au: bytes, dsi: bytes = DSI_V1) -> bytes:
-    return write_bifs_file(1, dsi, 1000, [(0, au, True)])
+    return write_bifs_file(EncodedStream.of(1, dsi, [(0, au, True)], 1000))
 
 
 def _unknown_node_au() -> bytes:
@@ -305,8 +324,9 @@ def _huge_count_au() -> bytes:
 
 
 def _good_bifs() -> bytes:
-    dsi, oti, aus = encode_stream(synthetic_body())
-    return write_bifs_file(oti, dsi, 1000, [(0, aus[0], True)])
+    _es = encode_stream(synthetic_body())
+    dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
+    return write_bifs_file(EncodedStream.of(oti, dsi, [(0, aus[0], True)], 1000))
 
 
 def _deep_au() -> bytes:
@@ -322,18 +342,18 @@ def _deep_au() -> bytes:
 BAD_STREAMS = {
     "nesting too deep": (lambda: _bifs_file(_deep_au()), BitstreamError, "nested deeper than 64"),
     "truncated file": (lambda: _good_bifs()[:-100], BitstreamError, "truncated"),
-    "truncated AU": (lambda: _bifs_file(encode_stream(synthetic_body())[2][0][:300],
-                                        encode_stream(synthetic_body())[0]),
+    "truncated AU": (lambda: _bifs_file(encode_stream(synthetic_body()).payloads[0][:300],
+                                        encode_stream(synthetic_body()).dsi),
                      BitstreamError, r"bit \d+"),   # end of data or a count check
-    "AU cut in a value": (lambda: _bifs_file(encode_stream(synthetic_body())[2][0][:20],
-                                             encode_stream(synthetic_body())[0]),
+    "AU cut in a value": (lambda: _bifs_file(encode_stream(synthetic_body()).payloads[0][:20],
+                                             encode_stream(synthetic_body()).dsi),
                           EndOfStreamError, "bit"),
     "wrong magic": (lambda: b"NOTBIFS\n" + _good_bifs()[8:], BitstreamError, "magic"),
     "unknown node code": (lambda: _bifs_file(_unknown_node_au()), BitstreamError,
                           "unknown node code 6"),
     "count beyond bits left": (lambda: _bifs_file(_huge_count_au()), BitstreamError,
                                r"count 2147483647 needs"),
-    "wrong config": (lambda: write_bifs_file(1, b"\x18", 1000, [(0, b"\xc0", True)]),
+    "wrong config": (lambda: write_bifs_file(EncodedStream.of(1, b"\x18", [(0, b"\xc0", True)], 1000)),
                      BitstreamError, "BIFSConfig"),
 }
 
@@ -414,14 +434,16 @@ def test_cli_end_to_end(tmp_path, monkeypatch):
     run = CliRunner().invoke
     r = run(cli, ["encode", "f.bt", "-o", "f.nhnt", "--predictive", "--json"])
     assert r.exit_code == 0, r.output
-    assert json.loads(r.output)["oti"] == 2 and (tmp_path / "f.media").is_file()
+    assert json.loads(r.stdout)["oti"] == 2 and (tmp_path / "f.media").is_file()
+    assert "DEF names are not transmitted" in r.stderr          # one warning line
+    assert len(r.stderr.splitlines()) == 1
     r = run(cli, ["decode", "f.nhnt", "-o", "f.json"])
     assert r.exit_code == 0, r.output
     r = run(cli, ["encode", "f.json", "-o", "f.bifs", "--use-names"])
     assert r.exit_code == 0, r.output
     r = run(cli, ["stats", "f.bifs", "--json"])
     assert r.exit_code == 0, r.output
-    st = json.loads(r.output)
+    st = json.loads(r.stdout)
     assert st["total_bits"] == 8 * (tmp_path / "f.bifs").stat().st_size
     r = run(cli, ["stats", "f.bifs"])
     assert r.exit_code == 0 and "deformation tables" in r.output

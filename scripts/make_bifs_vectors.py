@@ -195,6 +195,10 @@ def build(name: str) -> dict[str, bytes] | str:
             f"{name}.decoded.json": _json_text(scene_to_json(decoded)).encode("utf-8")}
 
 
+MANIFEST_ABOUT = ("fbacodec test vectors: every release must still decode them. Schema (both "
+                  "folders): vectors = [{name, description, source, encoded, decoded, options, "
+                  "bytes, sha256, ...}], files relative to this folder; testvectors/README.md.")
+
 build.options = {}       # name -> the encode options as used (pmf_fields expanded)
 
 
@@ -205,8 +209,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.names or list(VECTORS)
     manifest_path = OUT / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    manifest.pop("_about", None)
+    old = json.loads(manifest_path.read_text())["vectors"] if manifest_path.exists() else []
+    manifest = {e["name"]: e for e in old}
     bad = 0
     for name in names:
         files = build(name)
@@ -215,10 +219,10 @@ def main(argv=None) -> int:
             manifest.pop(name, None)
             continue
         bifs = files[f"{name}.bifs"]
-        entry = {"description": VECTORS[name][0],
+        entry = {"name": name, "description": VECTORS[name][0],
                  "source": next(k for k in files if ".source." in k),
-                 "bifs": f"{name}.bifs", "decoded": f"{name}.decoded.json",
-                 "encode_options": build.options[name], "bytes": len(bifs),
+                 "encoded": f"{name}.bifs", "decoded": f"{name}.decoded.json",
+                 "options": build.options[name], "bytes": len(bifs),
                  "sha256": hashlib.sha256(bifs).hexdigest()}
         if args.check:
             for fname, data in files.items():
@@ -233,9 +237,8 @@ def main(argv=None) -> int:
         manifest[name] = entry
         print(f"{name}: {len(bifs)} bytes")
     if not args.check:
-        out = {"_about": "BIFS vectors written by fbacodec (scripts/make_bifs_vectors.py); "
-                         "checked by tests/test_bifs_testvectors.py"}
-        out.update({k: manifest[k] for k in VECTORS if k in manifest})
+        out = {"about": MANIFEST_ABOUT + " Written by scripts/make_bifs_vectors.py.",
+               "vectors": [manifest[k] for k in VECTORS if k in manifest]}
         manifest_path.write_text(_json_text(out, compact=False))
     return 1 if bad else 0
 

@@ -15,6 +15,7 @@ source to byte-identical output, so any bitstream change shows up.  Run from the
 from __future__ import annotations
 
 import argparse
+import hashlib
 import dataclasses
 import json
 import sys
@@ -79,6 +80,20 @@ def _mask_change_source() -> Animation:
     return Animation(body=b)
 
 
+DESCRIPTIONS = {
+    "face": "the demo face (2 s at 25 fps), default options",
+    "face_q8": "the demo face at fap_quant 8",
+    "face_default_ranges": "the demo face with the standard's default ranges (the naive encoding)",
+    "body": "the demo body (arm wave), default options",
+    "body_q4_standard": "the demo body at bap_quant 4 with the 'standard' BAP step table",
+    "both": "face and body in one stream at quantisers 2/2",
+    "both_intra_period": "face and body, an intra plane every 10 frames, plane start codes",
+    "skip_frames": "identical frames and frame-number gaps sent as skip counts",
+    "visemes": "FAP 1 (visemes) and FAP 2 (expressions) at fap_quant 3",
+    "mask_change": "a mask change mid-stream (forces an intra plane)",
+}
+
+
 def vectors():
     demo = demo_animation(2.0, 25)
     face = Animation(face=demo.face)
@@ -103,8 +118,11 @@ def _options_json(opt: FbaEncoderOptions) -> dict:
 
 def build():
     files = {}
-    manifest = {"about": "FBA stream vectors written by scripts/make_fba_vectors.py; "
-                         "see that script's docstring", "vectors": []}
+    manifest = {"about": ("fbacodec test vectors: every release must still decode them. Schema "
+                          "(both folders): vectors = [{name, description, source, encoded, "
+                          "decoded, options, bytes, sha256, ...}], files relative to this folder; "
+                          "testvectors/README.md. Written by scripts/make_fba_vectors.py."),
+                "vectors": []}
     for name, anim, opt in vectors():
         enc = encode_fba(anim, opt)
         dec = decode_fba(enc.data, bap_step_table=opt.bap_step_table)
@@ -112,7 +130,10 @@ def build():
         files[f"{name}.fba"] = enc.data
         files[f"{name}.decoded.json"] = write_frames_json(dec.animation).encode()
         manifest["vectors"].append({
-            "name": name, "options": _options_json(opt), "bytes": len(enc.data),
+            "name": name, "description": DESCRIPTIONS[name], "source": f"{name}.source.json",
+            "encoded": f"{name}.fba", "decoded": f"{name}.decoded.json",
+            "options": _options_json(opt), "bytes": len(enc.data),
+            "sha256": hashlib.sha256(enc.data).hexdigest(),
             "frames": enc.report["frames"], "kbps": round(enc.report["kbps"], 3),
             "planes": [[p.frame, int(p.is_intra), p.skip, p.end_bit - p.start_bit]
                        for p in dec.planes]})

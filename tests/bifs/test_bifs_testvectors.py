@@ -4,6 +4,7 @@ the manifest's options gives the same bytes (scripts/make_bifs_vectors.py writes
 from __future__ import annotations
 
 from paths import TESTVECTORS
+from vectors import by_name
 import hashlib
 import json
 from pathlib import Path
@@ -19,9 +20,8 @@ from fbacodec.scene.stats import bifs_stats
 from fbacodec.scene.files import encode_scene, parse_scene
 
 VECTORS = TESTVECTORS / "bifs"
-MANIFEST = json.loads((VECTORS / "manifest.json").read_text()) if (VECTORS / "manifest.json"
-                                                                      ).exists() else {}
-NAMES = sorted(k for k in MANIFEST if not k.startswith("_"))
+MANIFEST = by_name("bifs")
+NAMES = sorted(MANIFEST)
 
 pytestmark = pytest.mark.skipif(not NAMES, reason="testvectors/bifs/manifest.json is missing")
 
@@ -40,7 +40,7 @@ def test_manifest_covers_the_required_kinds():
 @pytest.mark.parametrize("name", NAMES)
 def test_bifs_decodes_to_expected(name):
     e = MANIFEST[name]
-    data = (VECTORS / e["bifs"]).read_bytes()
+    data = (VECTORS / e["encoded"]).read_bytes()
     assert len(data) == e["bytes"] and hashlib.sha256(data).hexdigest() == e["sha256"]
     decoded = read_bifs_stream(data)
     expected = json.loads((VECTORS / e["decoded"]).read_text())
@@ -56,20 +56,20 @@ def test_source_reencodes_to_same_bytes(name):
     src = VECTORS / e["source"]
     kind = "bt" if src.suffix == ".bt" else "scene"
     stream, cfg, _ = parse_scene(src.read_bytes(), kind, str(src))
-    oti, dsi, timescale, aus = encode_scene(stream, cfg, **e["encode_options"])
-    assert write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale)) == (VECTORS / e["bifs"]).read_bytes()
+    oti, dsi, timescale, aus = encode_scene(stream, cfg, **e["options"])
+    assert write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale)) == (VECTORS / e["encoded"]).read_bytes()
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n.startswith("pmf_")])
 def test_predictive_vectors_are_predictive(name):
     e = MANIFEST[name]
-    oti, dsi, _, aus = read_bifs_file((VECTORS / e["bifs"]).read_bytes())
+    oti, dsi, _, aus = read_bifs_file((VECTORS / e["encoded"]).read_bytes())
     assert oti == 2
     st = bifs_stats(EncodedStream.of(oti, dsi, aus))
     p = st["predictive"]
     assert {"Coordinate.point", "TextureCoordinate.point", "IndexedFaceSet.coordIndex"} <= \
         set(p["fields"])
-    opts = e["encode_options"]
+    opts = e["options"]
     want = opts.get("pmf_intra_mode")
     if opts.get("pmf_fields"):
         want = opts["pmf_fields"][0][2]["intra_mode"]
@@ -94,7 +94,7 @@ def test_quantised_vector_values_are_reconstructions():
     e = MANIFEST["face_quantised"]
     src = VECTORS / e["source"]
     source, _, _ = parse_scene(src.read_bytes(), "bt", str(src))
-    decoded = read_bifs_stream((VECTORS / e["bifs"]).read_bytes())
+    decoded = read_bifs_stream((VECTORS / e["encoded"]).read_bytes())
     assert diff(source, decoded, names=False) is not None          # lossy ...
     assert diff(source, decoded, names=False, abs_tol=1 / 510 + 1e-7) is None   # ... by < a step
     qp, src_pts = _mesh_points(source)

@@ -8,6 +8,7 @@ Reconstruction is checked with the FBA stream tests' own checker (tests/fba_chec
 from __future__ import annotations
 
 from paths import TESTVECTORS
+from vectors import load_manifest
 import json
 import random
 import struct
@@ -503,10 +504,7 @@ VECTORS = TESTVECTORS / "fba"
 
 
 def _vectors():
-    manifest = VECTORS / "manifest.json"
-    if not manifest.exists():
-        return []
-    return json.loads(manifest.read_text())["vectors"]
+    return load_manifest("fba")
 
 
 def _cli_options(opt: dict) -> list[str]:

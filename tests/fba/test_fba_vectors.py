@@ -4,6 +4,7 @@ each stream decodes to its expected decode, and each source re-encodes to the sa
 from __future__ import annotations
 
 from paths import TESTVECTORS
+from vectors import load_manifest
 import json
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from fbacodec.fba import FbaEncoderOptions, decode_fba, encode_fba
 from fbacodec.formats.framesjson import parse_frames_json
 
 VECTORS = TESTVECTORS / "fba"
-MANIFEST = json.loads((VECTORS / "manifest.json").read_text())["vectors"]
+MANIFEST = load_manifest("fba")
 
 
 def _same(a, b):

@@ -33,7 +33,7 @@ def test_manifest_covers_the_required_kinds():
         assert name in MANIFEST, name
     for name in NAMES:
         e = MANIFEST[name]
-        for key in ("source", "bifs", "decoded"):
+        for key in ("source", "encoded", "decoded"):
             assert (VECTORS / e[key]).is_file(), e[key]
 
 

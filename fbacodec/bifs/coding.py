@@ -11,7 +11,7 @@ from dataclasses import dataclass, field as dc_field
 from ..bits import bitsize
 from ..errors import UnsupportedError
 from . import quant as Q
-from .nodetables import FieldDef, node_code
+from .nodetables import FieldDef, node_code, node_in_ndt
 from ..scene.model import BifsConfig, Node
 
 __all__ = ["BifsStats", "DEFAULT_MAX_DEPTH", "MAX_ZERO_WIDTH_ELEMENTS"]
@@ -147,8 +147,7 @@ def _ndt_versions(ndt: str, node_type: str):
     return None
 
 
-def _in_ndt(node_type: str, ndt: str) -> bool:
-    return _ndt_versions(ndt, node_type) is not None
+_in_ndt = node_in_ndt       # the one rule (nodetables); kept as the name the coders use
 
 
 def _qp_fields(qp: Node) -> dict:

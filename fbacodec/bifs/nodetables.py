@@ -7,7 +7,6 @@ default value, quantisation category and NDT code used anywhere in fbacodec come
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
@@ -215,9 +214,11 @@ def ndt_names() -> tuple[str, ...]:
     return tuple(_raw()["ndt"])
 
 
-def float32(v: float) -> float:
-    """Round a Python float to the nearest float32 value (as GPAC stores every scene float)."""
-    import struct
-    if math.isnan(v) or math.isinf(v):
-        return v
-    return struct.unpack(">f", struct.pack(">f", v))[0]
+def node_in_ndt(node_type: str, ndt: str | None) -> bool:
+    """May a node of ``node_type`` stand where the node data type ``ndt`` is expected?
+    ``None`` (no constraint) and ``SFWorldNode`` (every node) accept any node; otherwise the
+    node must be a member of the NDT in some BIFS version (its ``ndt_membership``, the same
+    fact as having a code in that NDT's table of a version)."""
+    if ndt is None or ndt == "SFWorldNode":
+        return True
+    return any(m["ndt"] == ndt for m in node_def(node_type).ndt_membership)

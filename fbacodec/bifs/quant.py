@@ -31,6 +31,7 @@ from importlib import resources
 import numpy as np
 
 from ..errors import BitstreamError, EncodeError
+from ..float32 import f32
 
 __all__ = [
     "FLT_MAX", "FLT_EPSILON", "GF_PI", "f32",
@@ -46,14 +47,6 @@ __all__ = [
 
 _F = struct.Struct(">f")
 _I = struct.Struct(">I")
-
-
-def f32(x: float) -> float:
-    """``x`` rounded to the nearest float32 (as a Python float); overflow gives +-inf."""
-    try:
-        return _F.unpack(_F.pack(x))[0]
-    except OverflowError:
-        return math.copysign(math.inf, x)
 
 
 FLT_MAX = f32(3.4028234663852886e38)

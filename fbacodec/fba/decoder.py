@@ -25,13 +25,15 @@ from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
-from ..entropy.sac import Model, SacDecoder, intra_model
-from ..errors import EndOfStreamError, FormatWarning, UnsupportedError
+from ..entropy.sac import SacDecoder
+from ..errors import EndOfStreamError, FormatWarning
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
+from .parts import (BAP_GROUPS, FAP_GROUPS, PartState, charge_groups, decode_body_part,
+                    decode_face_part, read_part_intra_header)
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_OBJECT_START_CODE, LEGACY_PLANE_START_CODE,
-                     read_group_masks, read_minmax_table, read_plane_header, decode_frame_rate)
+                     read_plane_header, decode_frame_rate)
 
 __all__ = ["decode_fba", "FbaDecoded", "PlaneInfo", "MAX_OUTPUT_FRAMES"]
 
@@ -81,96 +83,6 @@ class FbaDecoded:
     total_bits: int
 
 
-class _Part:
-    """Decoder state of one part (§8)."""
-
-    __slots__ = ("layout", "seen", "mask", "active", "quant", "steps", "imin", "imax", "pmin",
-                 "pmax", "inter_plan", "runs", "prev", "coding_type", "defaults_applied", "group_of",
-                 "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "visage_defaults")
-
-    def __init__(self, layout):
-        n = layout.nparams
-        self.layout = layout
-        self.seen = False
-        self.mask = [False] * n
-        self.active = []
-        self.quant = 0
-        self.steps = [0] * n
-        self.imin = [0] * n
-        self.imax = [0] * n
-        self.pmin = [0] * n
-        self.pmax = [0] * n
-        self.inter_plan = None
-        self.runs = []
-        self.prev = [0] * n
-        self.coding_type = 0
-        self.defaults_applied = False
-        self.group_of = layout.group_of
-        self.ve_B = Qm.VE_VALUE_MAX
-        self.ve_models = None
-        self.ve_prev = [0] * 7
-        self.ve_flags = [0, 0, 0]          # viseme_def, init_face, expression_def
-        self.vis_on = False
-        self.exp_on = False
-        self.visage_defaults = False
-
-
-def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bap_table: str):
-    """quant, masks, gender, coding_type, range flags and tables of an intra plane part."""
-    layout = part.layout
-    pos = r.pos
-    q = r.read(5, "fap_quant" if is_face else "bap_quant")
-    mask, _types = read_group_masks(r, layout, strict=strict)
-    r.read_bit("suggested_gender")
-    ct_pos = r.pos
-    ct = r.read_bit("coding_type")
-    if ct == 1:
-        raise UnsupportedError("DCT coding (coding_type 1) is not supported", ct_pos,
-                               what=r.what)
-    flags = r.read(4, "is_i_new_max/min, is_p_new_max/min")
-    part.quant = q
-    part.coding_type = ct
-    part.mask = mask
-    if is_face:
-        scaler = Qm.range_scaler(q)
-        part.steps = Qm.fap_steps(q)
-        if not part.defaults_applied or (part.visage_defaults and part.imax[3] == 0
-                                         and part.imin[3] == 0):
-            for i in range(2, NUM_FAPS):
-                ti, tp = Qm.FAP_DEFAULT_T[i]
-                part.imax[i] = Qm.range_from_t(ti, scaler)
-                part.imin[i] = -part.imax[i]
-                part.pmax[i] = Qm.range_from_t(tp, scaler)
-                part.pmin[i] = -part.pmax[i]
-            part.defaults_applied = True
-        part.ve_B = Qm.ve_blend_range(q, part.ve_B)
-    else:
-        scaler = Qm.range_scaler(Qm.BAP_PRED_SCALE[q])
-        part.steps = Qm.bap_steps(q, bap_table)
-    tables = (part.imax, part.imin, part.pmax, part.pmin)
-    names = ("i_new_max", "i_new_min", "p_new_max", "p_new_min")
-    for k in range(4):
-        if flags & (8 >> k):
-            t = [None] * layout.nparams
-            read_minmax_table(r, layout, mask, t, strict=strict, what=f"{layout.name} {names[k]}")
-            dst = tables[k]
-            sign = -1 if k % 2 else 1
-            for i in layout.coding_order:
-                if t[i] is not None:
-                    dst[i] = sign * Qm.range_from_t(t[i], scaler)
-    part.active = [i for i in layout.coding_order if mask[i]]
-    steps = part.steps
-    part.runs = [(g, [(i, intra_model(part.imax[i] - part.imin[i] + 1), part.imin[i], steps[i])
-                      for i in plist]) for g, plist in _group_runs(part.active, part.group_of)]
-    part.inter_plan = None
-    part.seen = True
-    if is_face:
-        part.vis_on = mask[0]
-        part.exp_on = mask[1]
-        part.ve_models = None
-    return r.pos - pos
-
-
 def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active",
                default_ranges: str = "first_intra",
                max_frames: int = MAX_OUTPUT_FRAMES) -> FbaDecoded:
@@ -196,9 +108,9 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     bap_table = bap_step_table
     if default_ranges not in ("first_intra", "visage"):
         raise ValueError("default_ranges must be 'first_intra' or 'visage'")
-    face = _Part(FAP_LAYOUT)
+    face = PartState(FAP_LAYOUT)
     face.visage_defaults = default_ranges == "visage"
-    body = _Part(BAP_LAYOUT)
+    body = PartState(BAP_LAYOUT)
     sac = SacDecoder(r, past_end="error")
     planes: list[PlaneInfo] = []
     face_rows = []       # per plane: (mask tuple, values list, viseme list, expr list) or None
@@ -238,13 +150,26 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
             else:
                 frame_rate = fr
         if h.paramset & 1:
-            face_rows.append(_decode_face(r, sac, face, h.is_intra, strict, pbits, hdr_start))
+            group_bits = [0] * FAP_GROUPS
+            if h.is_intra:
+                pbits["fap_header"] = read_part_intra_header(r, face, True, strict)
+            elif not face.seen:
+                raise r.error("P plane with FAP data before any intra plane with FAP data",
+                              pos=hdr_start)
+            face_rows.append(decode_face_part(r, sac, face, h.is_intra, group_bits))
+            charge_groups(pbits, group_bits, "fap")
             info.fap_quant = face.quant
         else:
             face_rows.append(None)
         if h.paramset & 2:
-            body_rows.append(_decode_body(r, sac, body, h.is_intra, strict, pbits, hdr_start,
-                                          bap_table))
+            group_bits = [0] * BAP_GROUPS
+            if h.is_intra:
+                pbits["bap_header"] = read_part_intra_header(r, body, False, strict, bap_table)
+            elif not body.seen:
+                raise r.error("P plane with BAP data before any intra plane with BAP data",
+                              pos=hdr_start)
+            body_rows.append(decode_body_part(r, sac, body, h.is_intra, group_bits))
+            charge_groups(pbits, group_bits, "bap")
             info.bap_quant = body.quant
         else:
             body_rows.append(None)
@@ -304,158 +229,6 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     fr = frame_rate if frame_rate is not None else _DEFAULT_FRAME_RATE
     anim = _build_animation(face_rows, body_rows, repeats, fr)
     return FbaDecoded(anim, planes, container, fr, total_bits)
-
-
-def _end_segment(r, sac) -> None:
-    """Close a segment (robust 14-bit rewind).  A conforming stream has at least the stuffing
-    and the 32-bit end code after every segment, so a look-ahead that ran past the end of the data
-    means the stream was cut: the substituted zeros could have changed the last symbols."""
-    sac.end_segment()
-    if sac.skip:
-        raise EndOfStreamError("truncated: arithmetic-coded segment too close to the end of the "
-                               "data (look-ahead past the end)", r.end, what=r.what)
-
-
-# -- face ------------------------------------------------------------------------------------
-
-def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int):
-    group_bits = [0] * 11
-    if is_intra:
-        pbits["fap_header"] = _read_part_intra_header(r, part, True, strict, "active")
-    elif not part.seen:
-        raise r.error("P plane with FAP data before any intra plane with FAP data", pos=hdr_pos)
-    empty = 0
-    prev = part.prev
-    ve = part.ve_prev
-    B = part.ve_B
-    fq = part.quant
-    R = (14, 14, B, 6, B, 6, B)
-    if is_intra:
-        ve_models = None
-    else:
-        if part.ve_models is None:
-            part.ve_models = [Model(2 * R[k] + 1, True) for k in range(7)]
-        ve_models = part.ve_models
-    # FAP 1 viseme segment, then viseme_def
-    if part.vis_on:
-        p0 = r.pos
-        sac.start()
-        for k in (0, 1, 2):
-            if is_intra:
-                s = sac.decode(intra_model(R[k] + 1))
-                ve[k] = s if k != 2 else Qm.dequant(s, fq)
-            else:
-                s = sac.decode(ve_models[k]) - R[k]
-                ve[k] = ve[k] + (s if k != 2 else Qm.dequant(s, fq))
-        _end_segment(r, sac)
-        part.ve_flags[0] = r.read_bit("viseme_def")
-        group_bits[1] += r.pos - p0
-    if part.exp_on:
-        p0 = r.pos
-        sac.start()
-        for k in (3, 4, 5, 6):
-            quantised = k in (4, 6)
-            if is_intra:
-                s = sac.decode(intra_model(R[k] + 1))
-                ve[k] = Qm.dequant(s, fq) if quantised else s
-            else:
-                s = sac.decode(ve_models[k]) - R[k]
-                ve[k] = ve[k] + (Qm.dequant(s, fq) if quantised else s)
-        _end_segment(r, sac)
-        part.ve_flags[1] = r.read_bit("init_face")
-        part.ve_flags[2] = r.read_bit("expression_def")
-        group_bits[1] += r.pos - p0
-    # low-level FAP segment (always present)
-    _low_segment(r, sac, part, is_intra, group_bits)
-    _charge_groups(pbits, group_bits, "fap")
-    mask = part.mask
-    values = [prev[i] if mask[i] else 0 for i in range(NUM_FAPS)]
-    values[0] = values[1] = 0
-    vis = [ve[0], ve[1], ve[2], part.ve_flags[0]] if part.vis_on else [0, 0, 0, 0]
-    exp = ([ve[3], ve[4], ve[5], ve[6], part.ve_flags[1], part.ve_flags[2]] if part.exp_on
-           else [0] * 6)
-    return (mask, values, vis, exp)
-
-
-def _group_runs(active, group_of):
-    """The active parameters (coding order) cut into runs of one group: [(group, [i, ...]), ...]."""
-    runs = []
-    for i in active:
-        g = group_of[i]
-        if runs and runs[-1][0] == g:
-            runs[-1][1].append(i)
-        else:
-            runs.append((g, [i]))
-    return runs
-
-
-def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
-    """One arithmetic segment with the values of the active parameters, in coding order.
-
-    Bits are attributed per group (groups are contiguous in coding order) from the decoder's
-    fetch count; the flush bits (and any stuffing bits) go to the group of the last symbol, an
-    empty segment's 2 bits to the part header (index 0)."""
-    runs = part.runs
-    prev = part.prev
-    p0 = r.pos
-    sac.start()
-    f_last = sac.fetched
-    g = 0
-    decode = sac.decode
-    if is_intra:
-        # (i, model, lowest level, step) per parameter
-        for g, plist in runs:
-            for i, m, lo, st in plist:
-                v = decode(m) + lo
-                prev[i] = v * st if st else v
-            f = sac.fetched
-            group_bits[g] += f - f_last
-            f_last = f
-    else:
-        plan = part.inter_plan
-        if plan is None:
-            pmin = part.pmin
-            pmax = part.pmax
-            steps = part.steps
-            plan = part.inter_plan = [
-                (g, [(i, Model(pmax[i] - pmin[i] + 1, True), pmin[i], steps[i]) for i, _m, _lo, _s
-                     in plist]) for g, plist in runs]
-        for g, plist in plan:
-            for i, m, lo, st in plist:
-                v = decode(m) + lo
-                prev[i] += v * st if st else v
-            f = sac.fetched
-            group_bits[g] += f - f_last
-            f_last = f
-    _end_segment(r, sac)
-    used = (f_last - 16) if runs else 0
-    group_bits[g] += (r.pos - p0) - used
-
-
-# -- body ------------------------------------------------------------------------------------
-
-def _charge_groups(pbits: dict, group_bits: list, part: str) -> None:
-    """Add a plane's data bits by group (``group_bits[g]``, g >= 1) to ``pbits`` as
-    ``<part>_group_<g>``; ``group_bits[0]`` (bits outside any group) goes to ``<part>_header``."""
-    for g in range(1, len(group_bits)):
-        if group_bits[g]:
-            pbits[f"{part}_group_{g}"] = group_bits[g]
-    if group_bits[0]:
-        pbits[f"{part}_header"] = pbits.get(f"{part}_header", 0) + group_bits[0]
-
-
-def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int,
-                 bap_table: str):
-    group_bits = [0] * 25
-    if is_intra:
-        pbits["bap_header"] = _read_part_intra_header(r, part, False, strict, bap_table)
-    elif not part.seen:
-        raise r.error("P plane with BAP data before any intra plane with BAP data", pos=hdr_pos)
-    _low_segment(r, sac, part, is_intra, group_bits)
-    _charge_groups(pbits, group_bits, "bap")
-    mask = part.mask
-    prev = part.prev
-    return (mask, [prev[i] if mask[i] else 0 for i in range(NUM_BAPS)])
 
 
 # -- output ----------------------------------------------------------------------------------

@@ -62,15 +62,15 @@ from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitWriter
-from ..entropy.sac import Model, SacEncoder, intra_model
+from ..entropy.sac import SacEncoder
 from ..errors import EncodeError
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .decoder import MAX_OUTPUT_FRAMES
+from .parts import encode_part_data, write_part_intra_header
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_PLANE_START_CODE, PlaneHeader,
-                     encode_frame_rate, minmax_table_bits, stuffing_bits, write_group_masks,
-                     write_minmax_table, write_plane_header)
+                     encode_frame_rate, minmax_table_bits, stuffing_bits, write_plane_header)
 
 __all__ = ["encode_fba", "FbaEncoderOptions", "FbaEncoded"]
 
@@ -399,18 +399,13 @@ class _Encoder:
         return out
 
     def _write_part(self, w, enc, src, layout, mask, k, kprev, t, models, serial, state):
+        """One part of a plane: the intra header (range tables chosen here) and the data."""
         is_face = layout is FAP_LAYOUT
         if t is not None:
             t, needs = t
-        rec = self.symbols
         act = [i for i in layout.coding_order if mask[i]]
         scaler = src.scaler
         if kprev is None:
-            # intra header: quant, masks, gender, coding_type, flags, tables
-            w.write(src.q, 5)
-            write_group_masks(w, layout, mask)
-            w.write(0, 1)       # suggested_gender
-            w.write(0, 1)       # coding_type 0 = predictive
             if state.ranges is None:
                 if is_face:
                     d = [[0] * NUM_FAPS for _ in range(4)]
@@ -433,67 +428,19 @@ class _Encoder:
             else:
                 flags = _choose_tables(state.ranges, wanted, act, needs,
                                        minmax_table_bits(layout, mask), state.sent)
-            w.write(sum(8 >> kk for kk in range(4) if flags[kk]), 4)
+            write_part_intra_header(w, layout, src.q, mask, flags, t)
             for kk in range(4):
                 if flags[kk]:
-                    write_minmax_table(w, layout, mask, t[kk])
                     for i in act:
                         state.ranges[kk][i] = wanted[kk][i]
                         state.sent[kk][i] = True
-        rng = state.ranges
-        row = src.rows[k]
-        encode = enc.encode
+        extra = None
         if is_face:
             ex_lev, ex_flags = src.extra
-            e = ex_lev[k]
-            B = Qm.ve_blend_range(src.q)
-            R = (14, 14, B, 6, B, 6, B)
-            for sub, on, nflags, fbase in (((0, 1, 2), mask[0], 1, 0),
-                                           ((3, 4, 5, 6), mask[1], 2, 1)):
-                if not on:
-                    continue
-                enc.start()
-                for kk in sub:
-                    if kprev is None:
-                        m = intra_model(R[kk] + 1)
-                        s = e[kk]
-                    else:
-                        key = ("ve", kk)
-                        m = models.get(key)
-                        if m is None:
-                            m = models[key] = Model(2 * R[kk] + 1, True)
-                        s = e[kk] - ex_lev[kprev][kk] + R[kk]
-                    if rec is not None:
-                        rec.append((("fap_ve", kk, serial), m.n, s, kprev is None))
-                    encode(s, m)
-                enc.flush()
-                for f in range(nflags):
-                    w.write(ex_flags[k][fbase + f], 1)
-        enc.start()
-        if kprev is None:
-            imin = rng[1]
-            imax = rng[0]
-            for i in act:
-                lo = imin[i]
-                m = intra_model(imax[i] - lo + 1)
-                s = row[i] - lo
-                if rec is not None:
-                    rec.append(((layout.name, i, serial), m.n, s, True))
-                encode(s, m)
-        else:
-            pmin = rng[3]
-            pmax = rng[2]
-            prow = src.rows[kprev]
-            name = layout.name
-            for i in act:
-                m = models.get((name, i))
-                if m is None:
-                    m = models[(name, i)] = Model(pmax[i] - pmin[i] + 1, True)
-                s = row[i] - prow[i] - pmin[i]
-                if rec is not None:
-                    rec.append(((name, i, serial), m.n, s, False))
-                encode(s, m)
-        enc.flush()
+            extra = (ex_lev[k], ex_lev[kprev] if kprev is not None else None, ex_flags[k], mask)
+        encode_part_data(w, enc, layout, act, src.q, src.rows[k],
+                         src.rows[kprev] if kprev is not None else None, state.ranges, models,
+                         extra, self.symbols, serial)
 
 
 @dataclass

@@ -71,13 +71,13 @@ def test_streams_do_not_rely_on_untransmitted_ranges(vec, monkeypatch):
     normal = decode_fba(data, bap_step_table=table)
     monkeypatch.setattr(D.Qm, "FAP_DEFAULT_T", tuple((31, 1) for _ in range(68)))
 
-    class OtherPart(D._Part):
+    class OtherPart(D.PartState):
         def __init__(self, layout):
             super().__init__(layout)
             n = layout.nparams
             self.imax, self.imin = [930] * n, [-930] * n
             self.pmax, self.pmin = [930] * n, [-930] * n
-    monkeypatch.setattr(D, "_Part", OtherPart)
+    monkeypatch.setattr(D, "PartState", OtherPart)
     other = decode_fba(data, bap_step_table=table)
     _same(normal.animation, other.animation)
 

@@ -18,6 +18,7 @@ truncation, UnsupportedError for DCT coding).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,7 +27,8 @@ from bitarray.util import ba2int
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
 from ..entropy.sac import SacDecoder
-from ..errors import EndOfStreamError, FormatWarning
+from .. import native
+from ..errors import EndOfStreamError, FbaCodecError, FormatWarning
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .parts import (BAP_GROUPS, FAP_GROUPS, PartState, charge_groups, decode_body_part,
@@ -93,7 +95,40 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     ``default_ranges``: when the §6.3 default FAP ranges are installed — ``"first_intra"`` (§8,
     the default) or ``"visage"`` (whenever lower_t_midlip's intra range is 0/0, as the visage
     decoder does; notes item 4 — for interoperability checks).  ``max_frames`` bounds the output
-    (memory) against garbage skip counts."""
+    (memory) against garbage skip counts.
+
+    With the compiled core (:mod:`fbacodec.native`) the arithmetic-coded data and the runs of P
+    planes are decoded in C; a stream the core does not accept (any error) is decoded again by the
+    pure path, which raises the error with its warnings."""
+    if bap_step_table not in Qm.BAP_STEP_TABLES:
+        raise ValueError("bap_step_table must be 'active' or 'standard'")
+    if default_ranges not in ("first_intra", "visage"):
+        raise ValueError("default_ranges must be 'first_intra' or 'visage'")
+    core = native.fba_core()
+    if core is not None:
+        pending: list = []
+        try:
+            out = _decode(data, strict, bap_step_table, default_ranges, max_frames, core,
+                          pending.append)
+        except FbaCodecError:
+            out = None
+        if out is not None:
+            for _pos, message in sorted(pending, key=lambda x: x[0]):
+                warnings.warn(message, FormatWarning, stacklevel=2)
+            return out
+    return _decode(data, strict, bap_step_table, default_ranges, max_frames, None, None)
+
+
+def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer):
+    """The plane loop.  ``core_mod`` None: pure (warnings raised as they happen); else the
+    compiled core decodes the data and P plane runs, warnings go to ``defer`` and None is
+    returned when the core gives up."""
+    if defer is None:
+        def warn(message, pos):
+            warnings.warn(message, FormatWarning, stacklevel=4)
+    else:
+        def warn(message, pos):
+            defer((pos, message))
     r = BitReader(data, what="FBA stream")
     total_bits = r.end
     container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
@@ -103,16 +138,16 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
         raise r.error("not an FBA stream", pos=0, expected="fba_object_start_code 0x000001BA",
                       found=f"0x{code:08X}")
     container["object_start_code"] = 32
-    if bap_step_table not in Qm.BAP_STEP_TABLES:
-        raise ValueError(f"bap_step_table must be 'active' or 'standard'")
-    bap_table = bap_step_table
-    if default_ranges not in ("first_intra", "visage"):
-        raise ValueError("default_ranges must be 'first_intra' or 'visage'")
     face = PartState(FAP_LAYOUT)
     face.visage_defaults = default_ranges == "visage"
     body = PartState(BAP_LAYOUT)
     sac = SacDecoder(r, past_end="error")
+    core = None
+    if core_mod is not None:
+        core = core_mod.DecoderCore(r.bits.tobytes())
     planes: list[PlaneInfo] = []
+    nplanes = 0
+    time_codes = {}
     face_rows = []       # per plane: (mask tuple, values list, viseme list, expr list) or None
     body_rows = []
     repeats = []
@@ -122,7 +157,7 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     bits = r.bits
 
     while True:
-        if not planes:
+        if not nplanes:
             # optional plane start code before the first plane: (stuffing +) 0x1BB; both go to
             # the container bits
             if r.remaining() >= 32 and r.peek(32) in _PLANE_CODES:
@@ -132,54 +167,77 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
                     ba2int(bits[r.pos + 8:r.pos + 40]) in _PLANE_CODES:
                 r.pos += 40
                 container["plane_start_codes"] += 40
-        start_bit = r.pos
-        hdr_start = r.pos
-        h = read_plane_header(r, strict=strict)
-        info = PlaneInfo(len(planes), frame, h.is_intra, h.skip, start_bit, 0, h.paramset)
-        info.time_code = h.time_code
-        pbits = {"header": r.pos - hdr_start}
-        if paramset_seen and h.paramset != paramset_seen:
-            warnings.warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
-                          f"{paramset_seen} to {h.paramset}", FormatWarning, stacklevel=2)
-        paramset_seen = h.paramset
-        if h.frame_rate is not None:
-            fr = decode_frame_rate(*h.frame_rate)
-            if fr == 0:
-                warnings.warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", FormatWarning,
-                              stacklevel=2)
+        if core is not None and r.pos + 3 <= r.end and not bits[r.pos]:
+            # a run of P planes, in C; it stops where a start code, the end or an intra plane
+            # may follow
+            status, r.pos, frame, paramset_seen, nplanes = core.run(r.pos, frame, max_frames,
+                                                                    paramset_seen)
+            if status < 0:
+                return None
+        else:
+            start_bit = r.pos
+            hdr_start = r.pos
+            h = read_plane_header(r, strict=strict)
+            info = PlaneInfo(nplanes, frame, h.is_intra, h.skip, start_bit, 0, h.paramset)
+            info.time_code = h.time_code
+            pbits = {"header": r.pos - hdr_start}
+            if paramset_seen and h.paramset != paramset_seen:
+                warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
+                     f"{paramset_seen} to {h.paramset}", hdr_start)
+            paramset_seen = h.paramset
+            if h.frame_rate is not None:
+                fr = decode_frame_rate(*h.frame_rate)
+                if fr == 0:
+                    warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", hdr_start)
+                else:
+                    frame_rate = fr
+            if core is not None:
+                core.begin_plane(start_bit, int(h.is_intra), h.paramset, r.pos - hdr_start,
+                                 h.skip, frame)
+                if h.time_code is not None:
+                    time_codes[nplanes] = h.time_code
+            for which, part, is_face in ((0, face, True), (1, body, False)):
+                if not h.paramset & (1 << which):
+                    if core is None:
+                        (face_rows if is_face else body_rows).append(None)
+                    continue
+                name = "fap" if is_face else "bap"
+                group_bits = [0] * (FAP_GROUPS if is_face else BAP_GROUPS)
+                hbits = 0
+                if h.is_intra:
+                    hbits = pbits[f"{name}_header"] = read_part_intra_header(r, part, is_face,
+                                                                             strict, bap_table)
+                elif not part.seen:
+                    raise r.error(f"P plane with {name.upper()} data before any intra plane with "
+                                  f"{name.upper()} data", pos=hdr_start)
+                if core is not None:
+                    if h.is_intra:
+                        core.set_part(which, part.mask, part.active, part.group_of, part.steps,
+                                      part.imin, part.imax, part.pmin, part.pmax, part.quant,
+                                      part.ve_B, int(part.vis_on), int(part.exp_on))
+                    pos = core.decode_part(which, r.pos, int(h.is_intra), hbits)
+                    if pos < 0:
+                        return None
+                    r.pos = pos
+                    continue
+                if is_face:
+                    face_rows.append(decode_face_part(r, sac, face, h.is_intra, group_bits))
+                    info.fap_quant = face.quant
+                else:
+                    body_rows.append(decode_body_part(r, sac, body, h.is_intra, group_bits))
+                    info.bap_quant = body.quant
+                charge_groups(pbits, group_bits, name)
+            repeats.append(h.skip + 1)
+            frame += h.skip + 1
+            if frame > max_frames:
+                raise r.error(f"more than {max_frames} output frames (max_frames)", pos=hdr_start)
+            if core is not None:
+                core.end_plane(r.pos)
             else:
-                frame_rate = fr
-        if h.paramset & 1:
-            group_bits = [0] * FAP_GROUPS
-            if h.is_intra:
-                pbits["fap_header"] = read_part_intra_header(r, face, True, strict)
-            elif not face.seen:
-                raise r.error("P plane with FAP data before any intra plane with FAP data",
-                              pos=hdr_start)
-            face_rows.append(decode_face_part(r, sac, face, h.is_intra, group_bits))
-            charge_groups(pbits, group_bits, "fap")
-            info.fap_quant = face.quant
-        else:
-            face_rows.append(None)
-        if h.paramset & 2:
-            group_bits = [0] * BAP_GROUPS
-            if h.is_intra:
-                pbits["bap_header"] = read_part_intra_header(r, body, False, strict, bap_table)
-            elif not body.seen:
-                raise r.error("P plane with BAP data before any intra plane with BAP data",
-                              pos=hdr_start)
-            body_rows.append(decode_body_part(r, sac, body, h.is_intra, group_bits))
-            charge_groups(pbits, group_bits, "bap")
-            info.bap_quant = body.quant
-        else:
-            body_rows.append(None)
-        repeats.append(h.skip + 1)
-        frame += h.skip + 1
-        if frame > max_frames:
-            raise r.error(f"more than {max_frames} output frames (max_frames)", pos=hdr_start)
-        info.end_bit = r.pos
-        info.bits = pbits
-        planes.append(info)
+                info.end_bit = r.pos
+                info.bits = pbits
+                planes.append(info)
+            nplanes += 1
         # -- what follows: end code, plane start code, end of data or the next plane --------
         e = r.pos
         if e >= r.end:
@@ -201,8 +259,11 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
                 # the stuffing belongs to this plane (its next_start_code()), the code to the
                 # container
                 r.pos = e + k + 32
-                info.end_bit = e + k
-                pbits["stuffing"] = k
+                if core is not None:
+                    core.end_plane(e + k, k)
+                else:
+                    planes[-1].end_bit = e + k
+                    planes[-1].bits["stuffing"] = k
                 container["plane_start_codes"] += 32
                 continue
         if stuff_ok and rest == k:
@@ -217,18 +278,118 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     if not container["end_code"]:
         if strict:
             raise r.error("no end code 0x000001B1 (truncated stream?)", cls=EndOfStreamError)
-        warnings.warn(f"FBA stream: no end code 0x000001B1 after {len(planes)} planes "
-                      "(the stream may be truncated)", FormatWarning, stacklevel=2)
+        warn(f"FBA stream: no end code 0x000001B1 after {nplanes} planes "
+             "(the stream may be truncated)", 1 << 62)
     # trailing bytes after the end code
     if r.pos < r.end:
         container["padding"] += r.end - r.pos
         if strict and bits[r.pos:r.end].any():
             raise r.error("data after the FBA end code", pos=r.pos)
-    if not planes:
+    if not nplanes:
         raise r.error("FBA object without planes")
     fr = frame_rate if frame_rate is not None else _DEFAULT_FRAME_RATE
-    anim = _build_animation(face_rows, body_rows, repeats, fr)
-    return FbaDecoded(anim, planes, container, fr, total_bits)
+    if core is None:
+        anim = _build_animation(face_rows, body_rows, repeats, fr)
+        return FbaDecoded(anim, planes, container, fr, total_bits)
+    res = core.result()
+    rec = np.frombuffer(res[0], dtype=np.int64).reshape(-1, res[1])
+    for _plane, bit, old, new in res[7]:
+        # paramset changes inside P plane runs (sorted into stream order by the caller)
+        warn(f"FBA stream: bit {bit}: fba_paramset_mask changes from {old} to {new}", bit)
+    anim = _animation_from_core(res, rec, fr)
+    return FbaDecoded(anim, _CorePlanes(rec, time_codes), container, fr, total_bits)
+
+
+# columns of the compiled core's plane records (fba/_fbacore.c)
+(_C_START, _C_END, _C_INTRA, _C_SKIP, _C_PARAMSET, _C_HEADER, _C_FAPH, _C_BAPH, _C_STUFF, _C_FQ,
+ _C_BQ, _C_FROW, _C_BROW, _C_FRAME, _C_FG) = range(15)
+_C_BG = _C_FG + FAP_GROUPS
+
+
+class _CorePlanes(Sequence):
+    """The :class:`PlaneInfo` list of a compiled decode, built on first use (most callers of
+    :func:`decode_fba` want the frames only)."""
+
+    def __init__(self, rec, time_codes):
+        self._rec = rec
+        self._time_codes = time_codes
+        self._list = None
+
+    def _planes(self) -> list:
+        if self._list is None:
+            out = []
+            tcs = self._time_codes
+            for idx, row in enumerate(self._rec.tolist()):
+                pbits = {"header": row[_C_HEADER]}
+                info = PlaneInfo(idx, row[_C_FRAME], bool(row[_C_INTRA]), row[_C_SKIP],
+                                 row[_C_START], row[_C_END], row[_C_PARAMSET], pbits,
+                                 time_code=tcs.get(idx))
+                if row[_C_FROW] >= 0:
+                    if info.is_intra:
+                        pbits["fap_header"] = row[_C_FAPH]
+                    charge_groups(pbits, row[_C_FG:_C_FG + FAP_GROUPS], "fap")
+                    info.fap_quant = row[_C_FQ]
+                if row[_C_BROW] >= 0:
+                    if info.is_intra:
+                        pbits["bap_header"] = row[_C_BAPH]
+                    charge_groups(pbits, row[_C_BG:_C_BG + BAP_GROUPS], "bap")
+                    info.bap_quant = row[_C_BQ]
+                if row[_C_STUFF]:
+                    pbits["stuffing"] = row[_C_STUFF]
+                out.append(info)
+            self._list = out
+        return self._list
+
+    def __len__(self) -> int:
+        return len(self._rec)
+
+    def __getitem__(self, i):
+        return self._planes()[i]
+
+    def __iter__(self):
+        return iter(self._planes())
+
+    def __eq__(self, other):
+        return list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._planes())
+
+
+def _part_rows(index, rep, arrays):
+    """Per output frame rows of one part from the core's rows: planes without the part hold its
+    last row (an all-zero row before the part's first plane), skipped frames repeat their plane."""
+    held = np.maximum.accumulate(index)
+    out = []
+    for a in arrays:
+        if held[0] < 0:
+            a = np.vstack([a, np.zeros((1, a.shape[1]), a.dtype)])
+            held = np.where(held < 0, len(a) - 1, held)
+        if len(held) != len(a) or (held != np.arange(len(a))).any():
+            a = a[held]
+        if (rep != 1).any():
+            a = np.repeat(a, rep, axis=0)
+        out.append(a)
+    return out
+
+
+def _animation_from_core(res, rec, fr) -> Animation:
+    rep = rec[:, _C_SKIP] + 1
+    nout = int(rep.sum())
+    frames = np.arange(nout, dtype=np.int64)
+    face = body = None
+    if (rec[:, _C_FROW] >= 0).any():
+        vals, masks, ve = _part_rows(rec[:, _C_FROW], rep, (
+            np.frombuffer(res[2], dtype=np.int64).reshape(-1, NUM_FAPS),
+            np.frombuffer(res[3], dtype=np.bool_).reshape(-1, NUM_FAPS),
+            np.frombuffer(res[4], dtype=np.int64).reshape(-1, 10)))
+        face = FapTrack(fr, frames.copy(), masks, vals, ve[:, :4].copy(), ve[:, 4:].copy())
+    if (rec[:, _C_BROW] >= 0).any():
+        vals, masks = _part_rows(rec[:, _C_BROW], rep, (
+            np.frombuffer(res[5], dtype=np.int64).reshape(-1, NUM_BAPS),
+            np.frombuffer(res[6], dtype=np.bool_).reshape(-1, NUM_BAPS)))
+        body = BapTrack(fr, frames.copy(), masks, vals)
+    return Animation(face, body, {})
 
 
 # -- output ----------------------------------------------------------------------------------

@@ -1,0 +1,63 @@
+"""Which implementation codes symbols: the compiled core (C extensions built by ``pip install``
+when a compiler is present) or the pure-Python reference.
+
+``FBACODEC_PURE=1`` in the environment (read at import) forces the pure path; :func:`pure` does
+the same for a block of code (tests compare both paths in one process).  Both paths give the same
+bytes and the same decoded values; the compiled one hands anything unusual (errors, hostile data)
+back to the pure code, so errors and warnings are the pure path's.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib
+import os
+
+__all__ = ["fba_core", "implementation", "pure", "compiled_available"]
+
+_FORCED_PURE = os.environ.get("FBACODEC_PURE", "").strip() not in ("", "0")
+_forced = _FORCED_PURE
+_modules: dict[str, object] = {}
+
+
+def _load(name: str):
+    if name not in _modules:
+        try:
+            _modules[name] = importlib.import_module(name)
+        except ImportError:
+            _modules[name] = None
+    return _modules[name]
+
+
+def compiled_available() -> bool:
+    """True when the compiled core was built (whether or not it is in use)."""
+    return _load("fbacodec.fba._fbacore") is not None
+
+
+def fba_core():
+    """The ``fbacodec.fba._fbacore`` extension, or None on the pure path."""
+    if _forced:
+        return None
+    m = _modules.get("fbacodec.fba._fbacore", False)
+    return _load("fbacodec.fba._fbacore") if m is False else m
+
+
+def implementation() -> str:
+    """A line for ``fbacodec --version``."""
+    if _forced:
+        return "pure Python (FBACODEC_PURE=1)" if _FORCED_PURE else "pure Python (forced)"
+    if compiled_available():
+        return "compiled core (C extension)"
+    return "pure Python (compiled core not built)"
+
+
+@contextlib.contextmanager
+def pure(enabled: bool = True):
+    """Force (or, with ``enabled=False``, allow) the compiled core inside the block."""
+    global _forced
+    saved = _forced
+    _forced = enabled
+    try:
+        yield
+    finally:
+        _forced = saved

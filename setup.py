@@ -1,0 +1,20 @@
+"""Build of the optional compiled core (issue 10).  Metadata lives in pyproject.toml.
+
+The C extension is ``optional``: without a compiler (or with a failing build) pip installs the
+pure-Python package, which is the reference implementation; ``fbacodec --version`` says which
+path is active.
+"""
+
+from setuptools import Extension, setup
+
+setup(
+    ext_modules=[
+        Extension(
+            "fbacodec.fba._fbacore",
+            sources=["fbacodec/fba/_fbacore.c"],
+            depends=["fbacodec/entropy/sac_core.h"],
+            extra_compile_args=["-O2"],
+            optional=True,
+        ),
+    ],
+)

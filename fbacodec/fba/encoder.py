@@ -58,8 +58,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from bitarray.util import ba2int
+from bitarray import bitarray
 
+from .. import native
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitWriter
 from ..entropy.sac import SacEncoder
@@ -117,8 +118,8 @@ class _PartSource:
         lev = _levels(values, np.asarray(steps, dtype=np.int64)) * mask
         clamped = np.clip(lev, -maxlev, maxlev)
         self.clamp_rows = np.count_nonzero(clamped != lev, axis=1)
-        self.levels = clamped
-        self.rows = clamped.tolist()
+        self.levels = np.ascontiguousarray(clamped, dtype=np.int64)
+        self._rows = None
         self.maxlev = maxlev
         self.q = q
         self.steps = steps
@@ -126,6 +127,25 @@ class _PartSource:
         self.extra = extra           # face: (F, 7) sub-parameter levels + (F, 3) flag bits
         self.mask = mask
         self._extremes = None
+        # coding order columns whose level difference from the previous frame exceeds the
+        # widest inter range (notes item 7: a forced intra plane)
+        order = FAP_LAYOUT.coding_order if kind == "fap" else BAP_LAYOUT.coding_order
+        exc = np.zeros(len(clamped), dtype=bool)
+        if len(clamped) > 1:
+            cols = np.asarray(order)
+            d = np.abs(np.diff(clamped[:, cols], axis=0)) > maxlev
+            exc[1:] = (d & mask[1:, cols]).any(axis=1)
+        self.exceeds = exc
+
+    @property
+    def rows(self) -> list:
+        """The levels as Python lists per frame (the pure coder's input)."""
+        if self._rows is None:
+            self._rows = self.levels.tolist()
+        return self._rows
+
+    def row(self, k: int) -> list:
+        return self._rows[k] if self._rows is not None else self.levels[k].tolist()
 
     def stream_extremes(self):
         """Level max/min over every masked frame and difference max/min over consecutive frames
@@ -227,11 +247,17 @@ class _Encoder:
             self.rate_fields = None
             self.warnings.append(f"frame rate {self.frame_rate} not sent (decoders assume 30)")
         fn = track.frame_numbers
-        self.rel = (fn - fn[0]).tolist()
+        self.rel_array = (fn - fn[0]).astype(np.int64)
+        self.rel = self.rel_array.tolist()
         self.F = len(self.rel)
+        changed = np.zeros(self.F, dtype=bool)
+        for t in (face, body):
+            if t is not None and self.F > 1:
+                changed[1:] |= (t.mask[1:] != t.mask[:-1]).any(axis=1)
+        self._mask_changes = np.flatnonzero(changed)
         self.paramset = (1 if face is not None else 0) | (2 if body is not None else 0)
-        self.face_mask = face.mask.tolist() if face is not None else None
-        self.body_mask = body.mask.tolist() if body is not None else None
+        self.face_mask = face.mask if face is not None else None
+        self.body_mask = body.mask if body is not None else None
         self._cache = {}
         self.symbols = [] if opt.record_symbols else None
         self.stats = {"clamps": 0, "forced_intra": 0, "intra_planes": 0, "planes": 0,
@@ -257,7 +283,8 @@ class _Encoder:
             steps = Qm.fap_steps(fq)
             ex_lev, ex_flags, c2 = _face_extra(t, fq)
             fs = _PartSource("fap", t.values, t.mask, fq, steps, Qm.range_scaler(fq),
-                             (ex_lev.tolist(), ex_flags.tolist()))
+                             (np.ascontiguousarray(ex_lev, dtype=np.int64),
+                              np.ascontiguousarray(ex_flags, dtype=np.int64)))
             clamps += fs.clamp_rows + c2
             lev = fs.levels
             same[1:] &= np.all(lev[1:] == lev[:-1], axis=1)
@@ -273,87 +300,135 @@ class _Encoder:
             lev = bs.levels
             same[1:] &= np.all(lev[1:] == lev[:-1], axis=1)
             same[1:] &= np.all(t.mask[1:] == t.mask[:-1], axis=1)
-        s = (fs, bs, same.tolist(), clamps.tolist())
+        s = (fs, bs, same, clamps.tolist())
         self._cache[key] = s
         return s
 
     # -- planning ---------------------------------------------------------------------------
     def plan_period(self, k0, fq, bq, span_start):
         """Plan one intra period from frame k0 (an intra plane).  Returns (coded frame indices,
-        next frame index, next_is_forced)."""
+        next frame index, next_is_forced).
+
+        The period ends at the first frame whose mask differs, at the intra_period boundary, or
+        (forced) at the first coded frame whose levels differ from the last coded frame's by more
+        than the widest inter range.  Frames equal to the previous one are skipped; so the last
+        coded frame's levels equal the previous frame's, and "differs from the last coded frame"
+        is "differs from the previous frame", which :class:`_PartSource` finds for all frames at
+        once."""
         fs, bs, same, _ = self.sources(fq, bq)
         opt = self.opt
-        rel = self.rel
-        coded = [k0]
-        last = k0
-        j = k0 + 1
-        forced = False
-        fmask = self.face_mask
-        bmask = self.body_mask
-        fact = [i for i in FAP_LAYOUT.coding_order if fmask[k0][i]] if fs else []
-        bact = [i for i in BAP_LAYOUT.coding_order if bmask[k0][i]] if bs else []
         skip_identical = opt.skip and opt.ranges == "tight"
-        while j < self.F:
-            if fs is not None and fmask[j] != fmask[k0]:
-                break
-            if bs is not None and bmask[j] != bmask[k0]:
-                break
-            if opt.intra_period and rel[j] - rel[span_start] >= opt.intra_period:
-                break
-            if skip_identical and same[j]:
-                j += 1
-                continue
-            if _exceeds(fs, fact, j, last) or _exceeds(bs, bact, j, last):
-                forced = True
-                break
-            coded.append(j)
-            last = j
-            j += 1
-        return coded, j, forced
+        end = self.F
+        mc = self._mask_changes
+        i = int(np.searchsorted(mc, k0 + 1))
+        if i < len(mc):
+            end = int(mc[i])
+        if opt.intra_period:
+            ip = int(np.searchsorted(self.rel_array, self.rel[span_start] + opt.intra_period))
+            end = min(end, max(ip, k0 + 1))
+        exc = self._exceeding(fq, bq, skip_identical)
+        forced = False
+        i = int(np.searchsorted(exc, k0 + 1))
+        if i < len(exc) and exc[i] < end:
+            end = int(exc[i])
+            forced = True
+        js = np.arange(k0 + 1, end)
+        if skip_identical:
+            js = js[~same[k0 + 1:end]]
+        return [k0] + js.tolist(), end, forced
+
+    def _exceeding(self, fq, bq, skip_identical):
+        """Sorted frame indices that force an intra plane if reached inside a period."""
+        key = ("exc", fq, bq, skip_identical)
+        x = self._cache.get(key)
+        if x is None:
+            fs, bs, same, _ = self.sources(fq, bq)
+            exc = np.zeros(self.F, dtype=bool)
+            for src in (fs, bs):
+                if src is not None:
+                    exc |= src.exceeds
+            if skip_identical:
+                exc &= ~same
+            x = self._cache[key] = np.flatnonzero(exc)
+        return x
 
     # -- writing ----------------------------------------------------------------------------
     def write_period(self, out, coded, k_next, fq, bq, periodic, first):
-        """Code one intra period: append a :class:`_Plane` per coded frame to ``out``."""
+        """Code one intra period: append a plane per coded frame to ``out`` (:class:`_Planes`).
+
+        The intra plane is coded here; its P planes by the compiled core when it is active
+        (same bits, :mod:`fbacodec.native`), else plane by plane."""
         fs, bs, same, clamp_list = self.sources(fq, bq)
         opt = self.opt
-        rel = self.rel
         k0 = coded[0]
         self.stats["intra_planes"] += 1
         self.stats["planes"] += len(coded)
         self.stats["clamps"] += sum(clamp_list[k0:k_next])
+        fmask = self.face_mask[k0].tolist() if fs is not None else None
+        bmask = self.body_mask[k0].tolist() if bs is not None else None
         tables = {}
         if fs is not None:
-            tables["fap"] = (self._wanted_t(fs, FAP_LAYOUT, self.face_mask[k0], coded),
-                             self._needs)
+            tables["fap"] = (self._wanted_t(fs, FAP_LAYOUT, fmask, coded), self._needs)
         if bs is not None:
-            tables["bap"] = (self._wanted_t(bs, BAP_LAYOUT, self.body_mask[k0], coded),
-                             self._needs)
+            tables["bap"] = (self._wanted_t(bs, BAP_LAYOUT, bmask, coded), self._needs)
         serial = self.face_state.intra_serial = self.face_state.intra_serial + 1
+        # number_of_frames_to_skip per plane: up to the next coded frame, the next period, or
+        # the last source frame
+        rel = self.rel_array
+        ca = np.asarray(coded, dtype=np.int64)
+        skips = np.empty(len(coded), dtype=np.int64)
+        skips[:-1] = rel[ca[1:]] - rel[ca[:-1]] - 1
+        skips[-1] = (rel[k_next] - rel[ca[-1]] - 1) if k_next < self.F else (rel[-1] - rel[ca[-1]])
+        self.stats["skipped_frames"] += int(skips.sum())
         models = {}
+        core = native.fba_core() if self.symbols is None else None
         for n, k in enumerate(coded):
             is_intra = n == 0
-            if n + 1 < len(coded):
-                skip = rel[coded[n + 1]] - rel[k] - 1
-            elif k_next < self.F:
-                skip = rel[k_next] - rel[k] - 1
-            else:
-                skip = rel[self.F - 1] - rel[k]
-            self.stats["skipped_frames"] += skip
+            if n == 1 and core is not None and self._write_p_planes(core, out, fs, bs, fmask,
+                                                                     bmask, ca, skips):
+                break
+            skip = int(skips[n])
             data = BitWriter()
             enc = SacEncoder(data)
             if fs is not None:
-                self._write_part(data, enc, fs, FAP_LAYOUT, self.face_mask[k0], k,
+                self._write_part(data, enc, fs, FAP_LAYOUT, fmask, k,
                                  coded[n - 1] if n else None, tables.get("fap"), models, serial,
                                  self.face_state)
             if bs is not None:
-                self._write_part(data, enc, bs, BAP_LAYOUT, self.body_mask[k0], k,
+                self._write_part(data, enc, bs, BAP_LAYOUT, bmask, k,
                                  coded[n - 1] if n else None, tables.get("bap"), models, serial,
                                  self.body_state)
             h = PlaneHeader(is_intra, self.paramset, skip=skip)
             if is_intra and (first or periodic or opt.ranges == "default"):
                 h.frame_rate = self.rate_fields
-            out.append(_Plane(h, data.bits, is_intra and opt.plane_start_codes))
+            out.add(h, data.bits, is_intra and opt.plane_start_codes)
             first = False
+
+    def _write_p_planes(self, core, out, fs, bs, fmask, bmask, coded, skips) -> bool:
+        """The P planes of a period (``coded[1:]``) in one call of the compiled core; False
+        (nothing written) when the core refuses, and the caller codes them in Python."""
+        args = [coded, skips, self.paramset]
+        for src, layout, mask, state in ((fs, FAP_LAYOUT, fmask, self.face_state),
+                                         (bs, BAP_LAYOUT, bmask, self.body_state)):
+            if src is None:
+                args += [None, (), (), ()]
+                if layout is FAP_LAYOUT:
+                    args += [None, None, 0, 0, 0]
+                continue
+            act = [i for i in layout.coding_order if mask[i]]
+            rng = state.ranges
+            args += [src.levels, act, [rng[3][i] for i in act], [rng[2][i] for i in act]]
+            if layout is FAP_LAYOUT:
+                ex_lev, ex_flags = src.extra
+                args += [ex_lev, ex_flags, int(mask[0]), int(mask[1]),
+                         Qm.ve_blend_range(src.q)]
+        res = core.encode_p_planes(*args)
+        if res is None:
+            return False
+        buf, starts, lens = res
+        out.add_run(buf, np.frombuffer(starts, dtype=np.int64), np.frombuffer(lens, dtype=np.int64),
+                    skips[1:], self.opt.plane_start_codes)
+        return True
 
     def _wanted_t(self, src, layout, mask, coded):
         """Per parameter (imax, imin, pmax, pmin) t numbers for this intra period."""
@@ -437,28 +512,75 @@ class _Encoder:
         extra = None
         if is_face:
             ex_lev, ex_flags = src.extra
-            extra = (ex_lev[k], ex_lev[kprev] if kprev is not None else None, ex_flags[k], mask)
-        encode_part_data(w, enc, layout, act, src.q, src.rows[k],
-                         src.rows[kprev] if kprev is not None else None, state.ranges, models,
+            extra = (ex_lev[k].tolist(), ex_lev[kprev].tolist() if kprev is not None else None,
+                     ex_flags[k].tolist(), mask)
+        encode_part_data(w, enc, layout, act, src.q, src.row(k),
+                         src.row(kprev) if kprev is not None else None, state.ranges, models,
                          extra, self.symbols, serial)
 
 
-@dataclass
-class _Plane:
-    header: PlaneHeader
-    data: object                 # bitarray: fba_object_plane_data
-    start_code: bool             # precede by stuffing + fba_object_plane_start_code
+class _Planes:
+    """The coded planes of a stream, flat: plane i is ``bits[starts[i]:starts[i] + lens[i]]``
+    (header and data), ``marks[i]`` asks for stuffing + a plane start code before it."""
 
-    def bits(self) -> int:
+    def __init__(self):
+        self.bits = bitarray(endian="big")
+        self.starts = []
+        self.lens = []
+        self.marks = []
+        self.last_skip = None        # number_of_frames_to_skip of the last plane
+        self.last_skip_bit = 0       # its header's skip_frames bit (a P or intra plane)
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def total_bits(self, first: int = 0) -> int:
+        return sum(self.lens[first:])
+
+    def add(self, header: PlaneHeader, data, mark: bool) -> None:
         hw = BitWriter()
-        write_plane_header(hw, self.header)
-        return len(hw) + len(self.data)
+        write_plane_header(hw, header)
+        self.starts.append(len(self.bits))
+        self.lens.append(len(hw) + len(data))
+        self.marks.append(bool(mark))
+        self.last_skip = header.skip
+        self.last_skip_bit = len(self.bits) + len(hw) - 1
+        self.bits += hw.bits
+        self.bits += data
+
+    def add_run(self, buf: bytes, starts, lens, skips, intra_mark: bool) -> None:
+        """P planes from the compiled core: header + data bits from ``starts`` in ``buf``."""
+        if not len(starts):
+            return
+        base = len(self.bits)
+        run = bitarray(endian="big")
+        run.frombytes(buf)
+        del run[int(starts[-1] + lens[-1]):]
+        self.bits += run
+        self.starts.extend((starts + base).tolist())
+        self.lens.extend(lens.tolist())
+        self.marks.extend([False] * len(starts))
+        self.last_skip = int(skips[-1])
+        # a P header is is_intra, paramset (2 bits), skip_frames
+        self.last_skip_bit = base + int(starts[-1]) + 3
+
+    def short_final_alternative(self):
+        """The last plane with ``skip_frames = 1`` and one ``0000`` chunk (notes item 3), as
+        (start, length) in ``bits`` (appended there), or None when its skip count is not 0."""
+        if not self.starts or self.last_skip != 0:
+            return None
+        s, n = self.starts[-1], self.lens[-1]
+        cut = self.last_skip_bit - s            # header bits before skip_frames
+        alt = self.bits[s:s + cut] + bitarray("10000") + self.bits[s + cut + 1:s + n]
+        start = len(self.bits)
+        self.bits += alt
+        return start, len(alt)
 
 
 _CODES_AFTER_A_PLANE = (END_CODE, FBA_OBJECT_PLANE_START_CODE, LEGACY_PLANE_START_CODE)
 
 
-def _assemble(planes: list, stats: dict) -> bytes:
+def _assemble(planes: _Planes, stats: dict) -> bytes:
     """Object start code, planes, stuffing + end code.
 
     Two protections for decoders that look for start codes after a plane:
@@ -470,48 +592,61 @@ def _assemble(planes: list, stats: dict) -> bytes:
       so that neither a peeking decoder (visage) nor one that checks the stuffing pattern ends
       the object or eats the plane there.  The check runs on the assembled stream and repeats
       until no boundary is ambiguous (insertions shift the alignment of what follows)."""
-    marks = [p.start_code for p in planes]
+    alt = planes.short_final_alternative()
+    marks = np.array(planes.marks, dtype=np.uint8)
+    starts = np.asarray(planes.starts, dtype=np.int64)
+    lens = np.asarray(planes.lens, dtype=np.int64)
+    core = native.fba_core()
+    src = planes.bits.tobytes() if core is not None else None
     while True:
-        w = BitWriter()
-        w.write(FBA_OBJECT_START_CODE, 32)
-        ends = []
-        protected = 0
-        for idx, p in enumerate(planes):
-            if marks[idx]:
-                v, nb = stuffing_bits(w.pos)
-                w.write(v, nb)
-                w.write(FBA_OBJECT_PLANE_START_CODE, 32)
-            h = p.header
-            h.skip_chunks = 0
-            hw = BitWriter()
-            write_plane_header(hw, h)
-            if idx == len(planes) - 1 and h.skip == 0 and \
-                    len(hw) + len(p.data) < 8 - w.pos % 8:
-                h.skip_chunks = 1
-                hw = BitWriter()
-                write_plane_header(hw, h)
-                protected = 1
-            w.write_bits(hw.bits)
-            w.write_bits(p.data)
-            ends.append(w.pos)
-        v, nb = stuffing_bits(w.pos)
-        w.write(v, nb)
-        w.write(END_CODE, 32)
-        bits = w.bits
+        if core is not None:
+            data, ends, protected = core.assemble(src, starts, lens, marks,
+                                                  alt[0] if alt else -1, alt[1] if alt else -1)
+            ends = np.frombuffer(ends, dtype=np.int64)
+        else:
+            data, ends, protected = _assemble_once(planes, starts, lens, marks, alt)
+        # the 32 bits at the byte boundary after each plane (but the last), where the next
+        # plane has no start code
+        b = (ends[:-1] + 8 - ends[:-1] % 8) // 8
+        ok = (b + 4 <= len(data)) & (marks[1:] == 0)
         bad = None
-        for idx, e in enumerate(ends[:-1]):
-            if marks[idx + 1]:
-                continue
-            b = e + 8 - e % 8
-            if b + 32 <= len(bits) and not bits.count(1, b, b + 23) and bits[b + 23] and \
-                    ba2int(bits[b:b + 32]) in _CODES_AFTER_A_PLANE:
-                bad = idx + 1
-                break
+        if ok.any():
+            buf = np.frombuffer(data, dtype=np.uint8).astype(np.uint32)
+            bi = b[ok]
+            val = (buf[bi] << 24) | (buf[bi + 1] << 16) | (buf[bi + 2] << 8) | buf[bi + 3]
+            hit = np.isin(val, np.array(_CODES_AFTER_A_PLANE, dtype=np.uint32))
+            if hit.any():
+                bad = int(np.flatnonzero(ok)[np.argmax(hit)]) + 1
         if bad is None:
-            stats["short_final_plane_protected"] = protected
-            stats["start_codes_inserted"] = sum(marks) - sum(p.start_code for p in planes)
-            return w.getvalue()
-        marks[bad] = True
+            stats["short_final_plane_protected"] = int(protected)
+            stats["start_codes_inserted"] = int(marks.sum()) - sum(planes.marks)
+            return data
+        marks[bad] = 1
+
+
+def _assemble_once(planes: _Planes, starts, lens, marks, alt):
+    """One assembly with the given start-code marks: (stream bytes, plane end bits, protected)."""
+    w = BitWriter()
+    w.write(FBA_OBJECT_START_CODE, 32)
+    ends = np.zeros(len(starts), dtype=np.int64)
+    protected = 0
+    bits = planes.bits
+    last = len(starts) - 1
+    for idx in range(len(starts)):
+        if marks[idx]:
+            v, nb = stuffing_bits(w.pos)
+            w.write(v, nb)
+            w.write(FBA_OBJECT_PLANE_START_CODE, 32)
+        s, n = int(starts[idx]), int(lens[idx])
+        if idx == last and alt is not None and n < 8 - w.pos % 8:
+            s, n = alt
+            protected = 1
+        w.write_bits(bits[s:s + n])
+        ends[idx] = w.pos
+    v, nb = stuffing_bits(w.pos)
+    w.write(v, nb)
+    w.write(END_CODE, 32)
+    return w.getvalue(), ends, protected
 
 
 def _adaptive_cost(n: int, count: int) -> float:
@@ -557,19 +692,6 @@ def _choose_tables(cur, wanted, act, needs, table_bits, sent):
     return flags
 
 
-def _exceeds(src, act, j, last) -> bool:
-    if src is None or not act:
-        return False
-    a = src.rows[j]
-    b = src.rows[last]
-    m = src.maxlev
-    for i in act:
-        d = a[i] - b[i]
-        if d > m or d < -m:
-            return True
-    return False
-
-
 def _align(face: FapTrack, body: BapTrack):
     if np.array_equal(face.frame_numbers, body.frame_numbers):
         return face, body
@@ -599,7 +721,7 @@ def encode_fba(animation: Animation, options: FbaEncoderOptions | None = None) -
 
 def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> FbaEncoded:
     e = _Encoder(animation, opt, scope)
-    out = []
+    out = _Planes()
     k = 0
     first = True
     periods = []
@@ -620,7 +742,7 @@ def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> Fb
             e.write_period(out, coded, k_next, fq, bq, periodic and k == span_start, first)
             periods.append({"frame": e.rel[k], "fap_quant": fq if e.face is not None else None,
                             "bap_quant": bq if e.body is not None else None,
-                            "planes": len(coded), "bits": sum(p.bits() for p in out[n0:]),
+                            "planes": len(coded), "bits": out.total_bits(n0),
                             "forced": k != span_start})
             first = False
             k = k_next
@@ -663,7 +785,7 @@ def _choose_quant(e: _Encoder, k: int):
         e.stats = dict(saved[2])
         e.symbols = None
         try:
-            out = []
+            out = _Planes()
             kk = k
             while True:
                 coded, k_next, forced = e.plan_period(kk, q, q, k)
@@ -675,7 +797,7 @@ def _choose_quant(e: _Encoder, k: int):
             e.face_state, e.body_state, e.stats, e.symbols, e.range_scope = saved
         end = e.rel[kk] if kk < e.F else e.rel[-1] + 1
         frames = max(end - e.rel[k], 1)
-        nbits = sum(p.bits() for p in out)
+        nbits = out.total_bits()
         return nbits / (frames / (e.frame_rate if e.frame_rate > 0 else 30.0)) / 1000.0
 
     lo, hi = 1, 31

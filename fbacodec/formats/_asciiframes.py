@@ -32,6 +32,8 @@ import warnings
 from collections import Counter
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..errors import FormatWarning, ParseError
 
 _LINE_SPLIT = re.compile(r"\r\n|\n|\r")
@@ -329,3 +331,192 @@ def value_count_error(value_line: Line, mask_line: Line, expected: str, found: i
         detail = f"found only {found}"
     return ParseError(f"the mask line (line {mask_line.number}) asks for {expected} after the "
                       f"frame number; {detail}", source=source, line=value_line.number, column=col)
+
+
+# -- fast path ---------------------------------------------------------------------------------
+#
+# A file with nothing to repair (no comments or blank lines, mask lines of the expected length,
+# integer values, increasing frame numbers, values in the full layout) is read with a few numpy
+# passes over the whole text instead of a token at a time.  Anything else returns None and the
+# liberal reader above reads the file: its warnings and line:column errors stay the only ones.
+
+_SPACE_BYTE = np.zeros(256, dtype=bool)
+_SPACE_BYTE[[32, 9, 10]] = True
+_SENTINEL = 2 ** 62
+_SENTINEL_SEP = f" {_SENTINEL}\n"
+
+
+@dataclass
+class FastRecords:
+    """What :func:`fast_records` found: ``header`` (parsed), per frame the mask row
+    (``masks[group[f]]``), the frame's first value index in ``values`` (``offsets``) and its
+    token count (``counts``, frame number included)."""
+
+    header: Header
+    masks: list                  # distinct mask rows (lists of 0/1, ``columns`` wide)
+    group: np.ndarray            # (F,) index into masks
+    values: np.ndarray           # every value token of every value line, in order
+    offsets: np.ndarray          # (F,)
+    counts: np.ndarray           # (F,)
+
+    @property
+    def frame_numbers(self) -> np.ndarray:
+        return self.values[self.offsets]
+
+    def tokens(self, frames: np.ndarray, count: int) -> np.ndarray:
+        """(len(frames), count) tokens of the given frames (which all have ``count`` tokens)."""
+        return self.values[self.offsets[frames][:, None] + np.arange(count)]
+
+
+def fast_records(text: str, source: str, *, kind: str, example: str,
+                 mask_entries: tuple[int, ...], columns: int) -> FastRecords | None:
+    """The header and frame records of a clean file, or None (use the liberal reader).  Mask
+    lines must have one of ``mask_entries`` 0/1 entries (zero-padded to ``columns``)."""
+    if not text or text[0] == "\ufeff" or "#" in text:
+        return None
+    if "\r" in text:
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+    body = text[:-1] if text.endswith("\n") else text
+    # (a blank line shows up below as a mask line without flags or a value line without tokens)
+    lines = body.split("\n")
+    if len(lines) < 3 or len(lines) % 2 == 0:
+        return None
+    head, _eof = content_lines(lines[0])
+    try:
+        header = parse_header(head, 2, source, kind, example)
+    except ParseError:
+        return None                  # the liberal reader gives the error
+
+    # mask lines: each distinct line parsed once
+    seen: dict[str, int] = {}
+    masks: list[list[int]] = []
+    mlines = lines[1::2]
+    group = np.empty(len(mlines), dtype=np.int64)
+    width = None                 # the liberal reader fits odd lengths to the usual one: not here
+    for f, m in enumerate(mlines):
+        g = seen.get(m)
+        if g is None:
+            toks = m.split()
+            if width is None:
+                width = len(toks)
+            if len(toks) != width or width not in mask_entries or \
+                    any(t not in ("0", "1") for t in toks):
+                return None
+            g = seen[m] = len(masks)
+            masks.append([1 if t == "1" else 0 for t in toks] + [0] * (columns - len(toks)))
+        group[f] = g
+    # every value line ends in a sentinel token the liberal reader would refuse (|v| >= 2**62),
+    # so one parse of the whole text also gives the token count of each line
+    vlines = lines[2::2]
+    vtext = _SENTINEL_SEP.join(vlines) + _SENTINEL_SEP
+    vb = vtext.encode("ascii", "replace")
+    if vb.translate(None, b"0123456789+- \t\n"):
+        return None                  # a fraction, a letter, another kind of space...
+    raw = np.frombuffer(vb, dtype=np.uint8)
+    signs = np.flatnonzero((raw == 43) | (raw == 45))
+    if len(signs):
+        # a sign opens a token and is followed by a digit (else fromstring reads "-" as 0)
+        before = raw[signs - 1] if signs[0] > 0 else np.r_[32, raw[signs[1:] - 1]]
+        after = raw[signs + 1]
+        if not (_SPACE_BYTE[before].all() and ((after >= 48) & (after <= 57)).all()):
+            return None
+    try:
+        values = np.fromstring(vtext, dtype=np.int64, sep=" ")
+    except ValueError:
+        return None
+    ends = np.flatnonzero(values == _SENTINEL)
+    if len(ends) != len(vlines):
+        return None
+    counts = np.diff(ends, prepend=-1) - 1
+    if (counts < 1).any():
+        return None
+    values = np.delete(values, ends)
+    if (np.abs(values) >= _INT64_LIMIT).any():
+        return None                  # out of range (fromstring saturates): the reader says so
+    offsets = np.zeros(len(counts), dtype=np.int64)
+    np.cumsum(counts[:-1], out=offsets[1:])
+    fn = values[offsets]
+    if (fn < 0).any() or (len(fn) > 1 and (np.diff(fn) <= 0).any()):
+        return None
+    return FastRecords(header, masks, group, values, offsets, counts)
+
+
+def fast_warnings(rec: FastRecords, source: str, versions, unknown_version: str) -> Warnings:
+    """The warnings a clean file can still give (what :func:`read_frame_records` and
+    :func:`header_count_warning` say about the header)."""
+    warn = Warnings(source)
+    if rec.header.version not in versions:
+        warn.add(unknown_version.format(version=repr(rec.header.version)))
+    return warn
+
+
+def format_int_lines(values: np.ndarray, counts: np.ndarray) -> list[str]:
+    """Integers as text lines: ``counts[i]`` values per line (>= 1), one space between values.
+
+    One numpy pass instead of ``str()`` per value: every value gets a fixed-width slot of digit
+    bytes, right-aligned, the leading zeros and the unused sign position become NUL bytes and are
+    dropped, and the slot's last byte is the separator (a space, a newline after a line's last
+    value)."""
+    v = np.asarray(values, dtype=np.int64)
+    n = len(v)
+    if not n:
+        return []
+    neg = v < 0
+    a = np.abs(v)
+    top = int(a.max())
+    ndigits = len(str(top))
+    nd = np.ones(n, dtype=np.int64)
+    p = 10
+    for _ in range(ndigits - 1):
+        nd += a >= p
+        p *= 10
+    width = ndigits + 2                      # sign, digits, separator
+    m = np.zeros((n, width), dtype=np.uint8)
+    x = a.copy()
+    for k in range(ndigits):
+        col = width - 2 - k
+        m[:, col] = np.where(k < nd, 48 + x % 10, 0)
+        x //= 10
+    rows = np.flatnonzero(neg)
+    m[rows, width - 2 - nd[rows]] = 45       # "-"
+    sep = np.full(n, 32, dtype=np.uint8)
+    sep[np.cumsum(counts) - 1] = 10
+    m[:, width - 1] = sep
+    flat = m.reshape(-1)
+    text = flat[flat != 0].tobytes().decode("ascii")
+    return text[:-1].split("\n")
+
+
+def frame_value_table(groups: np.ndarray, columns: list, table: np.ndarray):
+    """Flatten the printed values of every frame: frame f prints ``table[f, columns[groups[f]]]``.
+    Returns (values in frame order, count per frame) for :func:`format_int_lines`."""
+    n = len(groups)
+    widths = np.array([len(c) for c in columns], dtype=np.int64)
+    counts = widths[groups]
+    offsets = np.zeros(n, dtype=np.int64)
+    np.cumsum(counts[:-1], out=offsets[1:])
+    flat = np.empty(int(counts.sum()), dtype=np.int64)
+    for g, cols in enumerate(columns):
+        frames = np.flatnonzero(groups == g)
+        if len(frames):
+            flat[offsets[frames][:, None] + np.arange(len(cols))] = table[frames][:, cols]
+    return flat, counts
+
+
+def group_rows(key: np.ndarray):
+    """Distinct rows of a 2-D bool array and each row's group index, in order of first use
+    (a dict over packed bytes: numpy.unique(axis=0) sorts, and is slow)."""
+    packed = np.packbits(key, axis=1)
+    w = packed.shape[1]
+    raw = packed.tobytes()
+    seen: dict[bytes, int] = {}
+    first = []
+    groups = np.empty(len(key), dtype=np.int64)
+    for f in range(len(key)):
+        b = raw[f * w:(f + 1) * w]
+        g = seen.get(b)
+        if g is None:
+            g = seen[b] = len(first)
+            first.append(f)
+        groups[f] = g
+    return key[first], groups

@@ -28,9 +28,10 @@ from ..animation import BapTrack
 from ..errors import EncodeError
 from ..fileio import read_input_bytes
 from ..tables import NUM_BAPS
-from ._asciiframes import (check_writable_frames, clean_name, decode_text, format_number,
-                           frame_number, header_count_warning, parse_int, read_frame_records,
-                           value_count_error)
+from ._asciiframes import (check_writable_frames, clean_name, decode_text, fast_records,
+                           fast_warnings, format_int_lines, format_number, frame_number,
+                           frame_value_table, group_rows, header_count_warning, parse_int,
+                           read_frame_records, value_count_error)
 
 KNOWN_BAP_VERSIONS = ("2.1", "3.0", "3.1", "3.2")
 
@@ -50,9 +51,41 @@ BAP_DIALECTS: dict[str, BapDialect] = {
 }
 
 
+_BAP_FILE = dict(kind="BAP", example="3.2 hello.bap 15 49")
+_UNKNOWN_BAP_VERSION = ("unknown BAP file version {version} (expected 3.1, 3.2 or Greta's 2.1); "
+                        "read by its mask length")
+
+
+def _parse_bap_fast(text: str, source: str):
+    """A clean file (see :func:`._asciiframes.fast_records`) in a few numpy passes; None for
+    anything else."""
+    rec = fast_records(text, source, mask_entries=(186, 295, 296), columns=NUM_BAPS, **_BAP_FILE)
+    if rec is None:
+        return None
+    n = len(rec.group)
+    mask = np.array(rec.masks, dtype=bool)[rec.group] if n else np.zeros((0, NUM_BAPS), bool)
+    values = np.zeros((n, NUM_BAPS), np.int64)
+    for g, flags in enumerate(rec.masks):
+        frames = np.flatnonzero(rec.group == g)
+        on = [k for k in range(NUM_BAPS) if flags[k]]
+        if (rec.counts[frames] != 1 + len(on)).any():
+            return None          # a count error: the liberal reader says where
+        if on:
+            values[frames[:, None], np.array(on)] = rec.tokens(frames, 1 + len(on))[:, 1:]
+    warn = fast_warnings(rec, source, KNOWN_BAP_VERSIONS, _UNKNOWN_BAP_VERSION)
+    return rec.header, warn, rec.frame_numbers, mask, values
+
+
 def parse_bap(text: str, source: str = "<bap>") -> BapTrack:
     """Read the text of a .bap file.  Raises ParseError (with line and column) on malformed
-    input; issues one FormatWarning per kind of repaired oddity."""
+    input; issues one FormatWarning per kind of repaired oddity.  A clean file (nothing to
+    repair or report) takes a vectorised path with the same result."""
+    fast = _parse_bap_fast(text, source)
+    if fast is not None:
+        header, warn, frame_numbers, mask, values = fast
+        header_count_warning(header, frame_numbers, warn)
+        warn.issue()
+        return BapTrack(header.fps, frame_numbers, mask, values, header.name)
     header, warn, pairs, masks = read_frame_records(
         text, source, kind="BAP", example="3.2 hello.bap 15 49", versions=KNOWN_BAP_VERSIONS,
         unknown_version="unknown BAP file version {version} (expected 3.1, 3.2 or Greta's 2.1); "
@@ -107,10 +140,16 @@ def write_bap(track: BapTrack, dialect: str = "3.2") -> str:
                           f"use dialect '3.2'")
     out = [f"{d.version} {clean_name(track.name)} {format_number(track.frame_rate)} "
            f"{track.nframes}{d.newline}"]
-    for f in range(track.nframes):
-        m = track.mask[f, :d.mask_entries]
-        out.append(" ".join("1" if b else "0" for b in m) + d.newline)
-        on = np.nonzero(m)[0]
-        out.append(" ".join([str(int(track.frame_numbers[f]))]
-                            + [str(int(v)) for v in track.values[f, on]]) + d.newline)
-    return "".join(out)
+    n = track.nframes
+    if not n:
+        return "".join(out)
+    mask = np.asarray(track.mask, dtype=bool)[:, :d.mask_entries]
+    uniq, groups = group_rows(mask)
+    table = np.concatenate([track.frame_numbers.astype(np.int64)[:, None],
+                            np.asarray(track.values, dtype=np.int64)[:, :d.mask_entries]], axis=1)
+    columns = [[0] + (np.flatnonzero(m) + 1).tolist() for m in uniq]
+    mlines = [" ".join("1" if b else "0" for b in m) for m in uniq]
+    lines = [None] * (2 * n)
+    lines[0::2] = [mlines[g] for g in groups.tolist()]
+    lines[1::2] = format_int_lines(*frame_value_table(groups, columns, table))
+    return "".join(out) + d.newline.join(lines) + d.newline

@@ -37,9 +37,10 @@ import numpy as np
 from ..animation import FapTrack
 from ..fileio import read_input_bytes
 from ..tables import NUM_FAPS
-from ._asciiframes import (check_writable_frames, clean_name, decode_text, format_number,
-                           frame_number, header_count_warning, parse_int, read_frame_records,
-                           value_count_error)
+from ._asciiframes import (check_writable_frames, clean_name, decode_text, fast_records,
+                           fast_warnings, format_int_lines, format_number, frame_number,
+                           frame_value_table, group_rows, header_count_warning, parse_int,
+                           read_frame_records, value_count_error)
 
 KNOWN_FAP_VERSIONS = ("2.0", "2.1", "2.2")
 
@@ -72,9 +73,51 @@ FAP_DIALECTS: dict[str, FapDialect] = {
 }
 
 
+_FAP_FILE = dict(kind="FAP", example="2.1 anger.fap 25 108")
+_UNKNOWN_FAP_VERSION = "unknown FAP file version {version} (expected 2.0 or 2.1); read as 2.1"
+
+
+def _parse_fap_fast(text: str, source: str):
+    """A clean file (see :func:`._asciiframes.fast_records`) with FAP 1/2 in the 4/6-value form,
+    in a few numpy passes; None for anything else."""
+    rec = fast_records(text, source, mask_entries=(NUM_FAPS,), columns=NUM_FAPS, **_FAP_FILE)
+    if rec is None:
+        return None
+    n = len(rec.group)
+    mask = np.array(rec.masks, dtype=bool)[rec.group] if n else np.zeros((0, NUM_FAPS), bool)
+    values = np.zeros((n, NUM_FAPS), np.int64)
+    viseme = np.zeros((n, 4), np.int64)
+    expression = np.zeros((n, 6), np.int64)
+    for g, flags in enumerate(rec.masks):
+        frames = np.flatnonzero(rec.group == g)
+        low = [k for k in range(2, NUM_FAPS) if flags[k]]
+        need = 1 + len(low) + 4 * flags[0] + 6 * flags[1]
+        if (rec.counts[frames] != need).any():
+            return None          # Greta's one-value FAP 1/2, or a count error: liberal reader
+        t = rec.tokens(frames, need)
+        pos = 1
+        if flags[0]:
+            viseme[frames] = t[:, 1:5]
+            pos = 5
+        if flags[1]:
+            expression[frames] = t[:, pos:pos + 6]
+            pos += 6
+        if low:
+            values[frames[:, None], np.array(low)] = t[:, pos:]
+    warn = fast_warnings(rec, source, KNOWN_FAP_VERSIONS, _UNKNOWN_FAP_VERSION)
+    return rec.header, warn, rec.frame_numbers, mask, values, viseme, expression
+
+
 def parse_fap(text: str, source: str = "<fap>") -> FapTrack:
     """Read the text of a .fap file.  Raises ParseError (with line and column) on malformed
-    input; issues one FormatWarning per kind of repaired oddity."""
+    input; issues one FormatWarning per kind of repaired oddity.  A clean file (nothing to
+    repair or report) takes a vectorised path with the same result."""
+    fast = _parse_fap_fast(text, source)
+    if fast is not None:
+        header, warn, frame_numbers, mask, values, viseme, expression = fast
+        header_count_warning(header, frame_numbers, warn)
+        warn.issue()
+        return FapTrack(header.fps, frame_numbers, mask, values, viseme, expression, header.name)
     header, warn, pairs, masks = read_frame_records(
         text, source, kind="FAP", example="2.1 anger.fap 25 108", versions=KNOWN_FAP_VERSIONS,
         unknown_version="unknown FAP file version {version} (expected 2.0 or 2.1); read as 2.1",
@@ -168,17 +211,36 @@ def write_fap(track: FapTrack, dialect: str = "2.1") -> str:
         count = max(count, int(track.frame_numbers[-1]) + 1)
     out = [f"{d.version} {clean_name(track.name, d.name_without_spaces)} "
            f"{format_number(track.frame_rate)} {count}{end}"]
+    n = track.nframes
+    if not n:
+        return "".join(out)
     pad = ["0"] * (d.mask_entries - NUM_FAPS)
-    for f in range(track.nframes):
-        m = track.mask[f]
-        out.append(" ".join(["1" if b else "0" for b in m] + pad) + end)
-        vals = [str(int(track.frame_numbers[f]))]
+    mask = np.asarray(track.mask, dtype=bool)
+    vis = np.asarray(track.viseme, dtype=np.int64)
+    exp = np.asarray(track.expression, dtype=np.int64)
+    # Greta's one-value FAP 1 / FAP 2 where lossless
+    vis1 = mask[:, 0] & (vis[:, 1:] == GRETA_VISEME).all(axis=1) if d.single_value_fap12 \
+        else np.zeros(n, bool)
+    exp1 = mask[:, 1] & (exp[:, 1:] == GRETA_EXPRESSION).all(axis=1) if d.single_value_fap12 \
+        else np.zeros(n, bool)
+    # frames that print the same columns are formatted together: (mask, vis1, exp1) groups
+    uniq, groups = group_rows(np.concatenate([mask, vis1[:, None], exp1[:, None]], axis=1))
+    table = np.concatenate([track.frame_numbers.astype(np.int64)[:, None], vis, exp,
+                            np.asarray(track.values, dtype=np.int64)[:, 2:]], axis=1)
+    columns = []
+    mlines = []
+    for row in uniq:
+        m = row[:NUM_FAPS]
+        cols = [0]
         if m[0]:
-            vis = [int(x) for x in track.viseme[f]]
-            vals += vis[:1] if d.single_value_fap12 and tuple(vis[1:]) == GRETA_VISEME else vis
+            cols += [1] if row[NUM_FAPS] else [1, 2, 3, 4]
         if m[1]:
-            exp = [int(x) for x in track.expression[f]]
-            vals += exp[:1] if d.single_value_fap12 and tuple(exp[1:]) == GRETA_EXPRESSION else exp
-        vals += [str(int(track.values[f, k])) for k in range(2, NUM_FAPS) if m[k]]
-        out.append(" ".join(str(v) for v in vals) + end)
+            cols += [5] if row[NUM_FAPS + 1] else [5, 6, 7, 8, 9, 10]
+        cols += [11 + k - 2 for k in range(2, NUM_FAPS) if m[k]]
+        columns.append(cols)
+        mlines.append(" ".join(["1" if b else "0" for b in m] + pad))
+    lines = [None] * (2 * n)
+    lines[0::2] = [mlines[g] for g in groups.tolist()]
+    lines[1::2] = format_int_lines(*frame_value_table(groups, columns, table))
+    out.append(end.join(lines) + end)
     return "".join(out)

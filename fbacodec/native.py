@@ -45,10 +45,10 @@ def fba_core():
 def implementation() -> str:
     """A line for ``fbacodec --version``."""
     if _forced:
-        return "pure Python (FBACODEC_PURE=1)" if _FORCED_PURE else "pure Python (forced)"
+        return "pure Python core, FBACODEC_PURE=1" if _FORCED_PURE else "pure Python core, forced"
     if compiled_available():
-        return "compiled core (C extension)"
-    return "pure Python (compiled core not built)"
+        return "compiled core: C extension"
+    return "pure Python core: the C extension is not built"
 
 
 @contextlib.contextmanager

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import click
 
-from .. import __version__
+from .. import __version__, native
 from ..errors import FbaCodecError, FormatWarning
 from ..fileio import atomic_output, read_input_bytes
 
@@ -332,7 +332,8 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
 @click.group(context_settings=CONTEXT)
-@click.version_option(__version__, "-V", "--version", prog_name="fbacodec")
+@click.version_option(__version__, "-V", "--version", prog_name="fbacodec",
+                      message=f"%(prog)s, version %(version)s ({native.implementation()})")
 def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.
 

@@ -20,7 +20,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Iterator
 
-from .errors import FbaCodecError, LimitError  # noqa: F401  (LimitError: re-exported)
+from .errors import LimitError  # noqa: F401  (defined with the other errors; re-exported here)
 
 __all__ = ["Limits", "LimitError", "DEFAULT_LIMITS", "current_limits", "set_limits", "use_limits",
            "resolve"]

@@ -161,6 +161,8 @@ def to_json(obj: Any) -> Any:
         return {"oti": obj.oti, "dsi": obj.dsi.hex(), "timescale": obj.timescale,
                 "samples": [{"time": s.time, "bytes": len(s.data), "is_rap": s.is_rap}
                             for s in obj.samples]}
+    if hasattr(obj, "to_json") and callable(obj.to_json):
+        return obj.to_json()
     from .fba import FbaDecoded, FbaEncoded
     if isinstance(obj, FbaEncoded):
         return {"bytes": len(obj.data), "report": _plain(obj.report)}

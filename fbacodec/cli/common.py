@@ -24,6 +24,7 @@ import click
 
 from ..errors import FbaCodecError, FormatWarning
 from ..fileio import check_output_path, write_outputs
+from ..api import to_json
 from ..io import FORMATS, Input, read_input as _read_input
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -81,27 +82,6 @@ def check_output(path: str, inputs: Iterable[str] = (), what: str = "output") ->
 
 def write(outputs: list, inputs: Iterable[str] = ()) -> None:
     write_outputs(outputs, inputs=[i for i in inputs if i and i != "-"])
-
-
-def to_json(v: Any) -> Any:
-    """A result made JSON: ``to_json()`` where a result has it, numpy scalars and arrays as
-    Python numbers and lists."""
-    if hasattr(v, "to_json") and callable(v.to_json):
-        return v.to_json()
-    if isinstance(v, dict):
-        return {str(k): to_json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [to_json(x) for x in v]
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        return v
-    if hasattr(v, "item") and callable(v.item):
-        try:
-            return v.item()
-        except (TypeError, ValueError):
-            pass
-    if hasattr(v, "tolist"):
-        return v.tolist()
-    return str(v)
 
 
 def echo_json(v: Any, indent: int = 2) -> None:

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import EncodeError, ParseError
 from ..bifs import nodetables as nt
 from ..limits import LimitError, Limits, resolve
-from .bt import format_float32, format_float32_array, to_float32
+from ..float32 import format_float32, format_float32_array, to_float32
 from .compare import diff, scenes_equal          # re-exported for convenience
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,

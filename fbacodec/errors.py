@@ -75,3 +75,43 @@ class ParseError(FbaCodecError):
 class FormatWarning(UserWarning):
     """A repaired oddity of an input file (the reader went on).  Issued with ``warnings.warn``;
     the CLI prints each as one ``warning:`` line on stderr."""
+
+
+class OutputError(FbaCodecError):
+    """An output cannot be written where it was asked for (a directory or device, one of the
+    command's inputs, a missing or unwritable directory).  Nothing was written."""
+
+
+class LimitError(FbaCodecError):
+    """An input exceeds one of the :class:`Limits`.
+
+    ``limit`` is the name of the limit (``"max_frames"``), ``value`` the number the input reached
+    (or would need), ``bound`` the limit in force.  Where in the input: ``source`` / ``line`` /
+    ``column`` for text (as :class:`~fbacodec.errors.ParseError`), ``pos`` (bits) for a stream,
+    ``path`` for JSON (``$.face.frames[1000000]``).
+    """
+
+    def __init__(self, limit: str, value: int, bound: int, what: str = "", *,
+                 source: str | None = None, line: int | None = None, column: int | None = None,
+                 pos: int | None = None, path: str | None = None):
+        self.limit = limit
+        self.value = value
+        self.bound = bound
+        self.what = what
+        self.source = source
+        self.line = line
+        self.column = column
+        self.pos = pos
+        self.path = path
+        where = source or ""
+        if line is not None:
+            where += f":{line}" + (f":{column}" if column is not None else "")
+        if pos is not None:
+            where += (", " if where else "") + f"bit {pos}"
+        if path:                    # a JSON path 200 levels deep: its ends say enough
+            shown = path if len(path) <= 160 else path[:70] + " ... " + path[-70:]
+            where += (": " if where else "") + shown
+        what = what or limit.replace("max_", "").replace("_", " ")
+        text = (f"{what}: {value:,} exceeds the limit {limit} = {bound:,} (raise it with "
+                f"Limits({limit}=...) or the CLI's --limit {limit}=N)")
+        super().__init__(f"{where}: {text}" if where else text)

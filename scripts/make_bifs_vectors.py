@@ -28,8 +28,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from fbacodec.containers.stream import EncodedStream
 from fbacodec.scene.bt import write_bt  # noqa: E402
-from fbacodec.containers.bifsfile import read_bifs_stream, write_bifs_file  # noqa: E402
+from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
+from fbacodec.scene.files import read_bifs_stream  # noqa: E402
 from fbacodec.scene.model import AccessUnit, FieldReplace, NodeReplace  # noqa: E402
 from fbacodec.scene.scenejson import scene_to_json  # noqa: E402
 from fbacodec.models import synthetic_body, synthetic_face  # noqa: E402
@@ -175,11 +177,11 @@ def build(name: str) -> dict[str, bytes] | str:
         oti, dsi, timescale, aus = encode_scene(s2, cfg, **opts)
     except Exception as e:           # e.g. an encoder option the codec does not offer yet
         return f"{type(e).__name__}: {e}"
-    data = write_bifs_file(oti, dsi, timescale, aus)
+    data = write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale))
     decoded = read_bifs_stream(data)
     if opts.get("predictive"):
         # the vector must show what it claims: predictive fields, in the requested intraMode
-        pmf = bifs_stats(dsi, oti, aus, compare_plain=False).get("predictive") or {}
+        pmf = bifs_stats(EncodedStream.of(oti, dsi, aus), compare_plain=False).get("predictive") or {}
         modes = {m for v in pmf.get("fields", {}).values() for m in v["intra_modes"]}
         want = opts.get("pmf_intra_mode")
         if opts.get("pmf_fields"):
@@ -193,6 +195,10 @@ def build(name: str) -> dict[str, bytes] | str:
             f"{name}.decoded.json": _json_text(scene_to_json(decoded)).encode("utf-8")}
 
 
+MANIFEST_ABOUT = ("fbacodec test vectors: every release must still decode them. Schema (both "
+                  "folders): vectors = [{name, description, source, encoded, decoded, options, "
+                  "bytes, sha256, ...}], files relative to this folder; testvectors/README.md.")
+
 build.options = {}       # name -> the encode options as used (pmf_fields expanded)
 
 
@@ -203,8 +209,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     names = args.names or list(VECTORS)
     manifest_path = OUT / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    manifest.pop("_about", None)
+    old = json.loads(manifest_path.read_text())["vectors"] if manifest_path.exists() else []
+    manifest = {e["name"]: e for e in old}
     bad = 0
     for name in names:
         files = build(name)
@@ -213,10 +219,10 @@ def main(argv=None) -> int:
             manifest.pop(name, None)
             continue
         bifs = files[f"{name}.bifs"]
-        entry = {"description": VECTORS[name][0],
+        entry = {"name": name, "description": VECTORS[name][0],
                  "source": next(k for k in files if ".source." in k),
-                 "bifs": f"{name}.bifs", "decoded": f"{name}.decoded.json",
-                 "encode_options": build.options[name], "bytes": len(bifs),
+                 "encoded": f"{name}.bifs", "decoded": f"{name}.decoded.json",
+                 "options": build.options[name], "bytes": len(bifs),
                  "sha256": hashlib.sha256(bifs).hexdigest()}
         if args.check:
             for fname, data in files.items():
@@ -231,9 +237,8 @@ def main(argv=None) -> int:
         manifest[name] = entry
         print(f"{name}: {len(bifs)} bytes")
     if not args.check:
-        out = {"_about": "BIFS vectors written by fbacodec (scripts/make_bifs_vectors.py); "
-                         "checked by tests/test_bifs_testvectors.py"}
-        out.update({k: manifest[k] for k in VECTORS if k in manifest})
+        out = {"about": MANIFEST_ABOUT + " Written by scripts/make_bifs_vectors.py.",
+               "vectors": [manifest[k] for k in VECTORS if k in manifest]}
         manifest_path.write_text(_json_text(out, compact=False))
     return 1 if bad else 0
 

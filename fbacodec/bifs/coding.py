@@ -11,7 +11,7 @@ from dataclasses import dataclass, field as dc_field
 from ..bits import bitsize
 from ..errors import UnsupportedError
 from . import quant as Q
-from .nodetables import FieldDef, node_code
+from .nodetables import FieldDef, node_code, node_in_ndt
 from ..scene.model import BifsConfig, Node
 
 __all__ = ["BifsStats", "DEFAULT_MAX_DEPTH", "MAX_ZERO_WIDTH_ELEMENTS"]
@@ -147,8 +147,7 @@ def _ndt_versions(ndt: str, node_type: str):
     return None
 
 
-def _in_ndt(node_type: str, ndt: str) -> bool:
-    return _ndt_versions(ndt, node_type) is not None
+_in_ndt = node_in_ndt       # the one rule (nodetables); kept as the name the coders use
 
 
 def _qp_fields(qp: Node) -> dict:
@@ -162,7 +161,12 @@ def _is_local(qp: Node) -> bool:
 # --------------------------------------------------------------------------------------------
 # state shared by encoder and decoder
 
-class _State:
+class CodingState:
+    """What a BIFS decoder and encoder keep while coding a stream (bifs.md §3-4): the config,
+    the DEF'd nodes by node ID, useNames, the global and the active QuantizationParameter, the
+    QP14 coordinate-count state, and the bit accounting.  Public because every coder of BIFS
+    access units shares it: the command-stream codec here and BIFS-Anim."""
+
     def __init__(self, config: BifsConfig, gpac_compat: bool, max_depth: int,
                  collect_stats: bool):
         if not config.is_command_stream:

@@ -18,6 +18,7 @@ truncation, UnsupportedError for DCT coding).
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,13 +26,16 @@ from bitarray.util import ba2int
 
 from ..animation import Animation, BapTrack, FapTrack
 from ..bits import BitReader
-from ..entropy.sac import Model, SacDecoder, intra_model
-from ..errors import EndOfStreamError, FormatWarning, UnsupportedError
+from ..entropy.sac import SacDecoder
+from .. import native
+from ..errors import EndOfStreamError, FbaCodecError, FormatWarning
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
+from .parts import (BAP_GROUPS, FAP_GROUPS, PartState, charge_groups, decode_body_part,
+                    decode_face_part, read_part_intra_header)
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_OBJECT_START_CODE, LEGACY_PLANE_START_CODE,
-                     read_group_masks, read_minmax_table, read_plane_header, decode_frame_rate)
+                     read_plane_header, decode_frame_rate)
 
 __all__ = ["decode_fba", "FbaDecoded", "PlaneInfo", "MAX_OUTPUT_FRAMES"]
 
@@ -81,96 +85,6 @@ class FbaDecoded:
     total_bits: int
 
 
-class _Part:
-    """Decoder state of one part (§8)."""
-
-    __slots__ = ("layout", "seen", "mask", "active", "quant", "steps", "imin", "imax", "pmin",
-                 "pmax", "inter_plan", "runs", "prev", "coding_type", "defaults_applied", "group_of",
-                 "ve_B", "ve_models", "ve_prev", "ve_flags", "vis_on", "exp_on", "visage_defaults")
-
-    def __init__(self, layout):
-        n = layout.nparams
-        self.layout = layout
-        self.seen = False
-        self.mask = [False] * n
-        self.active = []
-        self.quant = 0
-        self.steps = [0] * n
-        self.imin = [0] * n
-        self.imax = [0] * n
-        self.pmin = [0] * n
-        self.pmax = [0] * n
-        self.inter_plan = None
-        self.runs = []
-        self.prev = [0] * n
-        self.coding_type = 0
-        self.defaults_applied = False
-        self.group_of = layout.group_of
-        self.ve_B = Qm.VE_VALUE_MAX
-        self.ve_models = None
-        self.ve_prev = [0] * 7
-        self.ve_flags = [0, 0, 0]          # viseme_def, init_face, expression_def
-        self.vis_on = False
-        self.exp_on = False
-        self.visage_defaults = False
-
-
-def _read_part_intra_header(r, part: _Part, is_face: bool, strict: bool, bap_table: str):
-    """quant, masks, gender, coding_type, range flags and tables of an intra plane part."""
-    layout = part.layout
-    pos = r.pos
-    q = r.read(5, "fap_quant" if is_face else "bap_quant")
-    mask, _types = read_group_masks(r, layout, strict=strict)
-    r.read_bit("suggested_gender")
-    ct_pos = r.pos
-    ct = r.read_bit("coding_type")
-    if ct == 1:
-        raise UnsupportedError("DCT coding (coding_type 1) is not supported", ct_pos,
-                               what=r.what)
-    flags = r.read(4, "is_i_new_max/min, is_p_new_max/min")
-    part.quant = q
-    part.coding_type = ct
-    part.mask = mask
-    if is_face:
-        scaler = Qm.range_scaler(q)
-        part.steps = Qm.fap_steps(q)
-        if not part.defaults_applied or (part.visage_defaults and part.imax[3] == 0
-                                         and part.imin[3] == 0):
-            for i in range(2, NUM_FAPS):
-                ti, tp = Qm.FAP_DEFAULT_T[i]
-                part.imax[i] = Qm.range_from_t(ti, scaler)
-                part.imin[i] = -part.imax[i]
-                part.pmax[i] = Qm.range_from_t(tp, scaler)
-                part.pmin[i] = -part.pmax[i]
-            part.defaults_applied = True
-        part.ve_B = Qm.ve_blend_range(q, part.ve_B)
-    else:
-        scaler = Qm.range_scaler(Qm.BAP_PRED_SCALE[q])
-        part.steps = Qm.bap_steps(q, bap_table)
-    tables = (part.imax, part.imin, part.pmax, part.pmin)
-    names = ("i_new_max", "i_new_min", "p_new_max", "p_new_min")
-    for k in range(4):
-        if flags & (8 >> k):
-            t = [None] * layout.nparams
-            read_minmax_table(r, layout, mask, t, strict=strict, what=f"{layout.name} {names[k]}")
-            dst = tables[k]
-            sign = -1 if k % 2 else 1
-            for i in layout.coding_order:
-                if t[i] is not None:
-                    dst[i] = sign * Qm.range_from_t(t[i], scaler)
-    part.active = [i for i in layout.coding_order if mask[i]]
-    steps = part.steps
-    part.runs = [(g, [(i, intra_model(part.imax[i] - part.imin[i] + 1), part.imin[i], steps[i])
-                      for i in plist]) for g, plist in _group_runs(part.active, part.group_of)]
-    part.inter_plan = None
-    part.seen = True
-    if is_face:
-        part.vis_on = mask[0]
-        part.exp_on = mask[1]
-        part.ve_models = None
-    return r.pos - pos
-
-
 def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "active",
                default_ranges: str = "first_intra",
                max_frames: int = MAX_OUTPUT_FRAMES) -> FbaDecoded:
@@ -181,7 +95,40 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     ``default_ranges``: when the §6.3 default FAP ranges are installed — ``"first_intra"`` (§8,
     the default) or ``"visage"`` (whenever lower_t_midlip's intra range is 0/0, as the visage
     decoder does; notes item 4 — for interoperability checks).  ``max_frames`` bounds the output
-    (memory) against garbage skip counts."""
+    (memory) against garbage skip counts.
+
+    With the compiled core (:mod:`fbacodec.native`) the arithmetic-coded data and the runs of P
+    planes are decoded in C; a stream the core does not accept (any error) is decoded again by the
+    pure path, which raises the error with its warnings."""
+    if bap_step_table not in Qm.BAP_STEP_TABLES:
+        raise ValueError("bap_step_table must be 'active' or 'standard'")
+    if default_ranges not in ("first_intra", "visage"):
+        raise ValueError("default_ranges must be 'first_intra' or 'visage'")
+    core = native.fba_core()
+    if core is not None:
+        pending: list = []
+        try:
+            out = _decode(data, strict, bap_step_table, default_ranges, max_frames, core,
+                          pending.append)
+        except FbaCodecError:
+            out = None
+        if out is not None:
+            for _pos, message in sorted(pending, key=lambda x: x[0]):
+                warnings.warn(message, FormatWarning, stacklevel=2)
+            return out
+    return _decode(data, strict, bap_step_table, default_ranges, max_frames, None, None)
+
+
+def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer):
+    """The plane loop.  ``core_mod`` None: pure (warnings raised as they happen); else the
+    compiled core decodes the data and P plane runs, warnings go to ``defer`` and None is
+    returned when the core gives up."""
+    if defer is None:
+        def warn(message, pos):
+            warnings.warn(message, FormatWarning, stacklevel=4)
+    else:
+        def warn(message, pos):
+            defer((pos, message))
     r = BitReader(data, what="FBA stream")
     total_bits = r.end
     container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
@@ -191,16 +138,16 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
         raise r.error("not an FBA stream", pos=0, expected="fba_object_start_code 0x000001BA",
                       found=f"0x{code:08X}")
     container["object_start_code"] = 32
-    if bap_step_table not in Qm.BAP_STEP_TABLES:
-        raise ValueError(f"bap_step_table must be 'active' or 'standard'")
-    bap_table = bap_step_table
-    if default_ranges not in ("first_intra", "visage"):
-        raise ValueError("default_ranges must be 'first_intra' or 'visage'")
-    face = _Part(FAP_LAYOUT)
+    face = PartState(FAP_LAYOUT)
     face.visage_defaults = default_ranges == "visage"
-    body = _Part(BAP_LAYOUT)
+    body = PartState(BAP_LAYOUT)
     sac = SacDecoder(r, past_end="error")
+    core = None
+    if core_mod is not None:
+        core = core_mod.DecoderCore(r.bits.tobytes())
     planes: list[PlaneInfo] = []
+    nplanes = 0
+    time_codes = {}
     face_rows = []       # per plane: (mask tuple, values list, viseme list, expr list) or None
     body_rows = []
     repeats = []
@@ -210,7 +157,7 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     bits = r.bits
 
     while True:
-        if not planes:
+        if not nplanes:
             # optional plane start code before the first plane: (stuffing +) 0x1BB; both go to
             # the container bits
             if r.remaining() >= 32 and r.peek(32) in _PLANE_CODES:
@@ -220,41 +167,77 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
                     ba2int(bits[r.pos + 8:r.pos + 40]) in _PLANE_CODES:
                 r.pos += 40
                 container["plane_start_codes"] += 40
-        start_bit = r.pos
-        hdr_start = r.pos
-        h = read_plane_header(r, strict=strict)
-        info = PlaneInfo(len(planes), frame, h.is_intra, h.skip, start_bit, 0, h.paramset)
-        info.time_code = h.time_code
-        pbits = {"header": r.pos - hdr_start}
-        if paramset_seen and h.paramset != paramset_seen:
-            warnings.warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
-                          f"{paramset_seen} to {h.paramset}", FormatWarning, stacklevel=2)
-        paramset_seen = h.paramset
-        if h.frame_rate is not None:
-            fr = decode_frame_rate(*h.frame_rate)
-            if fr == 0:
-                warnings.warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", FormatWarning,
-                              stacklevel=2)
+        if core is not None and r.pos + 3 <= r.end and not bits[r.pos]:
+            # a run of P planes, in C; it stops where a start code, the end or an intra plane
+            # may follow
+            status, r.pos, frame, paramset_seen, nplanes = core.run(r.pos, frame, max_frames,
+                                                                    paramset_seen)
+            if status < 0:
+                return None
+        else:
+            start_bit = r.pos
+            hdr_start = r.pos
+            h = read_plane_header(r, strict=strict)
+            info = PlaneInfo(nplanes, frame, h.is_intra, h.skip, start_bit, 0, h.paramset)
+            info.time_code = h.time_code
+            pbits = {"header": r.pos - hdr_start}
+            if paramset_seen and h.paramset != paramset_seen:
+                warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
+                     f"{paramset_seen} to {h.paramset}", hdr_start)
+            paramset_seen = h.paramset
+            if h.frame_rate is not None:
+                fr = decode_frame_rate(*h.frame_rate)
+                if fr == 0:
+                    warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", hdr_start)
+                else:
+                    frame_rate = fr
+            if core is not None:
+                core.begin_plane(start_bit, int(h.is_intra), h.paramset, r.pos - hdr_start,
+                                 h.skip, frame)
+                if h.time_code is not None:
+                    time_codes[nplanes] = h.time_code
+            for which, part, is_face in ((0, face, True), (1, body, False)):
+                if not h.paramset & (1 << which):
+                    if core is None:
+                        (face_rows if is_face else body_rows).append(None)
+                    continue
+                name = "fap" if is_face else "bap"
+                group_bits = [0] * (FAP_GROUPS if is_face else BAP_GROUPS)
+                hbits = 0
+                if h.is_intra:
+                    hbits = pbits[f"{name}_header"] = read_part_intra_header(r, part, is_face,
+                                                                             strict, bap_table)
+                elif not part.seen:
+                    raise r.error(f"P plane with {name.upper()} data before any intra plane with "
+                                  f"{name.upper()} data", pos=hdr_start)
+                if core is not None:
+                    if h.is_intra:
+                        core.set_part(which, part.mask, part.active, part.group_of, part.steps,
+                                      part.imin, part.imax, part.pmin, part.pmax, part.quant,
+                                      part.ve_B, int(part.vis_on), int(part.exp_on))
+                    pos = core.decode_part(which, r.pos, int(h.is_intra), hbits)
+                    if pos < 0:
+                        return None
+                    r.pos = pos
+                    continue
+                if is_face:
+                    face_rows.append(decode_face_part(r, sac, face, h.is_intra, group_bits))
+                    info.fap_quant = face.quant
+                else:
+                    body_rows.append(decode_body_part(r, sac, body, h.is_intra, group_bits))
+                    info.bap_quant = body.quant
+                charge_groups(pbits, group_bits, name)
+            repeats.append(h.skip + 1)
+            frame += h.skip + 1
+            if frame > max_frames:
+                raise r.error(f"more than {max_frames} output frames (max_frames)", pos=hdr_start)
+            if core is not None:
+                core.end_plane(r.pos)
             else:
-                frame_rate = fr
-        if h.paramset & 1:
-            face_rows.append(_decode_face(r, sac, face, h.is_intra, strict, pbits, hdr_start))
-            info.fap_quant = face.quant
-        else:
-            face_rows.append(None)
-        if h.paramset & 2:
-            body_rows.append(_decode_body(r, sac, body, h.is_intra, strict, pbits, hdr_start,
-                                          bap_table))
-            info.bap_quant = body.quant
-        else:
-            body_rows.append(None)
-        repeats.append(h.skip + 1)
-        frame += h.skip + 1
-        if frame > max_frames:
-            raise r.error(f"more than {max_frames} output frames (max_frames)", pos=hdr_start)
-        info.end_bit = r.pos
-        info.bits = pbits
-        planes.append(info)
+                info.end_bit = r.pos
+                info.bits = pbits
+                planes.append(info)
+            nplanes += 1
         # -- what follows: end code, plane start code, end of data or the next plane --------
         e = r.pos
         if e >= r.end:
@@ -276,8 +259,11 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
                 # the stuffing belongs to this plane (its next_start_code()), the code to the
                 # container
                 r.pos = e + k + 32
-                info.end_bit = e + k
-                pbits["stuffing"] = k
+                if core is not None:
+                    core.end_plane(e + k, k)
+                else:
+                    planes[-1].end_bit = e + k
+                    planes[-1].bits["stuffing"] = k
                 container["plane_start_codes"] += 32
                 continue
         if stuff_ok and rest == k:
@@ -292,170 +278,118 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
     if not container["end_code"]:
         if strict:
             raise r.error("no end code 0x000001B1 (truncated stream?)", cls=EndOfStreamError)
-        warnings.warn(f"FBA stream: no end code 0x000001B1 after {len(planes)} planes "
-                      "(the stream may be truncated)", FormatWarning, stacklevel=2)
+        warn(f"FBA stream: no end code 0x000001B1 after {nplanes} planes "
+             "(the stream may be truncated)", 1 << 62)
     # trailing bytes after the end code
     if r.pos < r.end:
         container["padding"] += r.end - r.pos
         if strict and bits[r.pos:r.end].any():
             raise r.error("data after the FBA end code", pos=r.pos)
-    if not planes:
+    if not nplanes:
         raise r.error("FBA object without planes")
     fr = frame_rate if frame_rate is not None else _DEFAULT_FRAME_RATE
-    anim = _build_animation(face_rows, body_rows, repeats, fr)
-    return FbaDecoded(anim, planes, container, fr, total_bits)
+    if core is None:
+        anim = _build_animation(face_rows, body_rows, repeats, fr)
+        return FbaDecoded(anim, planes, container, fr, total_bits)
+    res = core.result()
+    rec = np.frombuffer(res[0], dtype=np.int64).reshape(-1, res[1])
+    for _plane, bit, old, new in res[7]:
+        # paramset changes inside P plane runs (sorted into stream order by the caller)
+        warn(f"FBA stream: bit {bit}: fba_paramset_mask changes from {old} to {new}", bit)
+    anim = _animation_from_core(res, rec, fr)
+    return FbaDecoded(anim, _CorePlanes(rec, time_codes), container, fr, total_bits)
 
 
-def _end_segment(r, sac) -> None:
-    """Close a segment (robust 14-bit rewind).  A conforming stream has at least the stuffing
-    and the 32-bit end code after every segment, so a look-ahead that ran past the end of the data
-    means the stream was cut: the substituted zeros could have changed the last symbols."""
-    sac.end_segment()
-    if sac.skip:
-        raise EndOfStreamError("truncated: arithmetic-coded segment too close to the end of the "
-                               "data (look-ahead past the end)", r.end, what=r.what)
+# columns of the compiled core's plane records (fba/_fbacore.c)
+(_C_START, _C_END, _C_INTRA, _C_SKIP, _C_PARAMSET, _C_HEADER, _C_FAPH, _C_BAPH, _C_STUFF, _C_FQ,
+ _C_BQ, _C_FROW, _C_BROW, _C_FRAME, _C_FG) = range(15)
+_C_BG = _C_FG + FAP_GROUPS
 
 
-# -- face ------------------------------------------------------------------------------------
+class _CorePlanes(Sequence):
+    """The :class:`PlaneInfo` list of a compiled decode, built on first use (most callers of
+    :func:`decode_fba` want the frames only)."""
 
-def _decode_face(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int):
-    group_bits = [0] * 11
-    if is_intra:
-        pbits["fap_header"] = _read_part_intra_header(r, part, True, strict, "active")
-    elif not part.seen:
-        raise r.error("P plane with FAP data before any intra plane with FAP data", pos=hdr_pos)
-    empty = 0
-    prev = part.prev
-    ve = part.ve_prev
-    B = part.ve_B
-    fq = part.quant
-    R = (14, 14, B, 6, B, 6, B)
-    if is_intra:
-        ve_models = None
-    else:
-        if part.ve_models is None:
-            part.ve_models = [Model(2 * R[k] + 1, True) for k in range(7)]
-        ve_models = part.ve_models
-    # FAP 1 viseme segment, then viseme_def
-    if part.vis_on:
-        p0 = r.pos
-        sac.start()
-        for k in (0, 1, 2):
-            if is_intra:
-                s = sac.decode(intra_model(R[k] + 1))
-                ve[k] = s if k != 2 else Qm.dequant(s, fq)
-            else:
-                s = sac.decode(ve_models[k]) - R[k]
-                ve[k] = ve[k] + (s if k != 2 else Qm.dequant(s, fq))
-        _end_segment(r, sac)
-        part.ve_flags[0] = r.read_bit("viseme_def")
-        group_bits[1] += r.pos - p0
-    if part.exp_on:
-        p0 = r.pos
-        sac.start()
-        for k in (3, 4, 5, 6):
-            quantised = k in (4, 6)
-            if is_intra:
-                s = sac.decode(intra_model(R[k] + 1))
-                ve[k] = Qm.dequant(s, fq) if quantised else s
-            else:
-                s = sac.decode(ve_models[k]) - R[k]
-                ve[k] = ve[k] + (Qm.dequant(s, fq) if quantised else s)
-        _end_segment(r, sac)
-        part.ve_flags[1] = r.read_bit("init_face")
-        part.ve_flags[2] = r.read_bit("expression_def")
-        group_bits[1] += r.pos - p0
-    # low-level FAP segment (always present)
-    _low_segment(r, sac, part, is_intra, group_bits)
-    _charge_groups(pbits, group_bits, "fap")
-    mask = part.mask
-    values = [prev[i] if mask[i] else 0 for i in range(NUM_FAPS)]
-    values[0] = values[1] = 0
-    vis = [ve[0], ve[1], ve[2], part.ve_flags[0]] if part.vis_on else [0, 0, 0, 0]
-    exp = ([ve[3], ve[4], ve[5], ve[6], part.ve_flags[1], part.ve_flags[2]] if part.exp_on
-           else [0] * 6)
-    return (mask, values, vis, exp)
+    def __init__(self, rec, time_codes):
+        self._rec = rec
+        self._time_codes = time_codes
+        self._list = None
+
+    def _planes(self) -> list:
+        if self._list is None:
+            out = []
+            tcs = self._time_codes
+            for idx, row in enumerate(self._rec.tolist()):
+                pbits = {"header": row[_C_HEADER]}
+                info = PlaneInfo(idx, row[_C_FRAME], bool(row[_C_INTRA]), row[_C_SKIP],
+                                 row[_C_START], row[_C_END], row[_C_PARAMSET], pbits,
+                                 time_code=tcs.get(idx))
+                if row[_C_FROW] >= 0:
+                    if info.is_intra:
+                        pbits["fap_header"] = row[_C_FAPH]
+                    charge_groups(pbits, row[_C_FG:_C_FG + FAP_GROUPS], "fap")
+                    info.fap_quant = row[_C_FQ]
+                if row[_C_BROW] >= 0:
+                    if info.is_intra:
+                        pbits["bap_header"] = row[_C_BAPH]
+                    charge_groups(pbits, row[_C_BG:_C_BG + BAP_GROUPS], "bap")
+                    info.bap_quant = row[_C_BQ]
+                if row[_C_STUFF]:
+                    pbits["stuffing"] = row[_C_STUFF]
+                out.append(info)
+            self._list = out
+        return self._list
+
+    def __len__(self) -> int:
+        return len(self._rec)
+
+    def __getitem__(self, i):
+        return self._planes()[i]
+
+    def __iter__(self):
+        return iter(self._planes())
+
+    def __eq__(self, other):
+        return list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._planes())
 
 
-def _group_runs(active, group_of):
-    """The active parameters (coding order) cut into runs of one group: [(group, [i, ...]), ...]."""
-    runs = []
-    for i in active:
-        g = group_of[i]
-        if runs and runs[-1][0] == g:
-            runs[-1][1].append(i)
-        else:
-            runs.append((g, [i]))
-    return runs
+def _part_rows(index, rep, arrays):
+    """Per output frame rows of one part from the core's rows: planes without the part hold its
+    last row (an all-zero row before the part's first plane), skipped frames repeat their plane."""
+    held = np.maximum.accumulate(index)
+    out = []
+    for a in arrays:
+        if held[0] < 0:
+            a = np.vstack([a, np.zeros((1, a.shape[1]), a.dtype)])
+            held = np.where(held < 0, len(a) - 1, held)
+        if len(held) != len(a) or (held != np.arange(len(a))).any():
+            a = a[held]
+        if (rep != 1).any():
+            a = np.repeat(a, rep, axis=0)
+        out.append(a)
+    return out
 
 
-def _low_segment(r, sac, part: _Part, is_intra: bool, group_bits: list) -> None:
-    """One arithmetic segment with the values of the active parameters, in coding order.
-
-    Bits are attributed per group (groups are contiguous in coding order) from the decoder's
-    fetch count; the flush bits (and any stuffing bits) go to the group of the last symbol, an
-    empty segment's 2 bits to the part header (index 0)."""
-    runs = part.runs
-    prev = part.prev
-    p0 = r.pos
-    sac.start()
-    f_last = sac.fetched
-    g = 0
-    decode = sac.decode
-    if is_intra:
-        # (i, model, lowest level, step) per parameter
-        for g, plist in runs:
-            for i, m, lo, st in plist:
-                v = decode(m) + lo
-                prev[i] = v * st if st else v
-            f = sac.fetched
-            group_bits[g] += f - f_last
-            f_last = f
-    else:
-        plan = part.inter_plan
-        if plan is None:
-            pmin = part.pmin
-            pmax = part.pmax
-            steps = part.steps
-            plan = part.inter_plan = [
-                (g, [(i, Model(pmax[i] - pmin[i] + 1, True), pmin[i], steps[i]) for i, _m, _lo, _s
-                     in plist]) for g, plist in runs]
-        for g, plist in plan:
-            for i, m, lo, st in plist:
-                v = decode(m) + lo
-                prev[i] += v * st if st else v
-            f = sac.fetched
-            group_bits[g] += f - f_last
-            f_last = f
-    _end_segment(r, sac)
-    used = (f_last - 16) if runs else 0
-    group_bits[g] += (r.pos - p0) - used
-
-
-# -- body ------------------------------------------------------------------------------------
-
-def _charge_groups(pbits: dict, group_bits: list, part: str) -> None:
-    """Add a plane's data bits by group (``group_bits[g]``, g >= 1) to ``pbits`` as
-    ``<part>_group_<g>``; ``group_bits[0]`` (bits outside any group) goes to ``<part>_header``."""
-    for g in range(1, len(group_bits)):
-        if group_bits[g]:
-            pbits[f"{part}_group_{g}"] = group_bits[g]
-    if group_bits[0]:
-        pbits[f"{part}_header"] = pbits.get(f"{part}_header", 0) + group_bits[0]
-
-
-def _decode_body(r, sac, part: _Part, is_intra: bool, strict: bool, pbits: dict, hdr_pos: int,
-                 bap_table: str):
-    group_bits = [0] * 25
-    if is_intra:
-        pbits["bap_header"] = _read_part_intra_header(r, part, False, strict, bap_table)
-    elif not part.seen:
-        raise r.error("P plane with BAP data before any intra plane with BAP data", pos=hdr_pos)
-    _low_segment(r, sac, part, is_intra, group_bits)
-    _charge_groups(pbits, group_bits, "bap")
-    mask = part.mask
-    prev = part.prev
-    return (mask, [prev[i] if mask[i] else 0 for i in range(NUM_BAPS)])
+def _animation_from_core(res, rec, fr) -> Animation:
+    rep = rec[:, _C_SKIP] + 1
+    nout = int(rep.sum())
+    frames = np.arange(nout, dtype=np.int64)
+    face = body = None
+    if (rec[:, _C_FROW] >= 0).any():
+        vals, masks, ve = _part_rows(rec[:, _C_FROW], rep, (
+            np.frombuffer(res[2], dtype=np.int64).reshape(-1, NUM_FAPS),
+            np.frombuffer(res[3], dtype=np.bool_).reshape(-1, NUM_FAPS),
+            np.frombuffer(res[4], dtype=np.int64).reshape(-1, 10)))
+        face = FapTrack(fr, frames.copy(), masks, vals, ve[:, :4].copy(), ve[:, 4:].copy())
+    if (rec[:, _C_BROW] >= 0).any():
+        vals, masks = _part_rows(rec[:, _C_BROW], rep, (
+            np.frombuffer(res[5], dtype=np.int64).reshape(-1, NUM_BAPS),
+            np.frombuffer(res[6], dtype=np.bool_).reshape(-1, NUM_BAPS)))
+        body = BapTrack(fr, frames.copy(), masks, vals)
+    return Animation(face, body, {})
 
 
 # -- output ----------------------------------------------------------------------------------

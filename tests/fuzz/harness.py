@@ -83,7 +83,9 @@ def _bifs_au_files(version: int, shared: bool):
     """(config, access unit) inputs from every .bifs / NHNT stream of that config version, as
     seed files (written once to a cache directory: libFuzzer seeds are files)."""
     def files() -> list[Path]:
-        from fbacodec.bifs import decode_bifs_config, parse_nhnt, read_bifs_file
+        from fbacodec.bifs import decode_bifs_config
+        from fbacodec.containers.bifsfile import read_bifs_file
+        from fbacodec.containers.nhnt import parse_nhnt
         out_dir = Path(_cache_dir()) / f"bifs_au_v{version}{'_shared' if shared else ''}"
         if out_dir.is_dir():
             return sorted(out_dir.iterdir())
@@ -123,13 +125,13 @@ def _cache_dir() -> str:
 
 
 def _bifs_file(data: bytes):
-    from fbacodec.bifs import read_bifs_stream
+    from fbacodec.scene.files import read_bifs_stream
     return read_bifs_stream(data)
 
 
 def _nhnt(data: bytes):
     # the index and its media in one input: 2 bytes of index length, the index, the media
-    from fbacodec.bifs import parse_nhnt
+    from fbacodec.containers.nhnt import parse_nhnt
     n = int.from_bytes(data[:2], "big")
     return parse_nhnt(data[2:2 + n], data[2 + n:])
 
@@ -157,10 +159,10 @@ def _nhnt_repo_seeds() -> list[Path]:
     if out_dir.is_dir():
         return sorted(out_dir.iterdir())
     out_dir.mkdir(parents=True)
-    from fbacodec.bifs import nhnt_bytes, read_bifs_file
+    from fbacodec.containers.bifsfile import read_bifs_file
+    from fbacodec.containers.nhnt import nhnt_bytes
     for p in _glob(TESTVECTORS / "bifs", "*.bifs"):
-        oti, dsi, ts, aus = read_bifs_file(p.read_bytes())
-        idx, media, _ = nhnt_bytes(oti, dsi, ts, aus)
+        idx, media, _ = nhnt_bytes(read_bifs_file(p.read_bytes()))
         (out_dir / f"{p.stem}.nhnt").write_bytes(len(idx).to_bytes(2, "big") + idx + media)
     return sorted(out_dir.iterdir())
 
@@ -190,7 +192,8 @@ def _frames_json(data: bytes):
     return parse_frames_json(_text(data), "fuzz.json")
 
 
-_BIFS_MODULES = ("fbacodec.bifs", "fbacodec.bits", "fbacodec.containers.bifsfile")
+_BIFS_MODULES = ("fbacodec.bifs", "fbacodec.bits", "fbacodec.containers.bifsfile",
+                 "fbacodec.scene.files")
 
 
 def _realdata(kind: str):
@@ -207,7 +210,7 @@ ENTRY_POINTS: dict[str, EntryPoint] = {e.name: e for e in (
     EntryPoint("bifs_file", _bifs_file, lambda: _glob(TESTVECTORS / "bifs", "*.bifs"),
                lambda: [], max_len=16384, modules=_BIFS_MODULES),
     EntryPoint("nhnt", _nhnt, _nhnt_repo_seeds, _nhnt_seeds(SHARED / "vectors"), max_len=16384,
-               modules=("fbacodec.containers.bifsfile",)),
+               modules=("fbacodec.containers.nhnt",)),
     EntryPoint("bt", _bt, lambda: _glob(TESTVECTORS / "bifs", "*.bt"),
                lambda: _glob(SHARED / "vectors", "*/*.bt", limit=60), text=True, max_len=16384,
                modules=("fbacodec.scene.bt", "fbacodec.limits")),

@@ -108,8 +108,7 @@ def _normal_scene(vector: str) -> str:
 def test_quantised_normal_beyond_float32_length(vector, expect):
     # 1e20^2 overflows float32: the normaliser gave (0, 0, 0), then ZeroDivisionError
     stream = read_bt(_normal_scene(vector)).stream
-    dsi, oti, aus = encode_stream(stream)
-    back = decode_stream(dsi, oti, [(0, aus[0])])
+    back = decode_stream(encode_stream(stream))
     shape = back.access_units[0].commands[0].root.fields["children"][1]
     got = shape.fields["geometry"].fields["normal"].fields["vector"][0]
     assert np.allclose(got, expect, atol=1e-6)

@@ -506,13 +506,48 @@ def _dump(v) -> str:
     return json.dumps(v, separators=(", ", ": "), ensure_ascii=False)
 
 
-def _track_json(track, frames: list[dict], rate) -> str:
+def _track_json(track, lines: list[str], rate) -> str:
     head = [f'"name": {_dump(track.name)}']
     if _rate_json(track.frame_rate) != rate:
         head.append(f'"frame_rate": {_dump(_rate_json(track.frame_rate))}')
-    body = ",\n".join("      " + _dump(fr) for fr in frames)
+    body = ",\n".join(lines)
     return ("{\n    " + ",\n    ".join(head) + ',\n    "frames": [\n' + body
-            + ("\n" if frames else "") + "    ]\n  }")
+            + ("\n" if lines else "") + "    ]\n  }")
+
+
+def _frame_lines(track, face: bool) -> list[str]:
+    """One line per frame, ``      {"frame": N, "faps": {...}, ...}`` as json.dumps writes it:
+    the frames that share a mask share one %-template, filled from the arrays row by row."""
+    n = track.nframes
+    if not n:
+        return []
+    names = [f.name for f in faps()] if face else [b.name for b in baps()]
+    packed = np.packbits(track.mask, axis=1)
+    keys = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    order = np.argsort(inverse, kind="stable")
+    bounds = np.cumsum(np.bincount(inverse.ravel()))
+    lines: list = [None] * n
+    start = 0
+    for u, stop in enumerate(bounds.tolist()):
+        rows = order[start:stop]
+        start = stop
+        m = track.mask[first[u]]
+        cols = [k for k in range(2 if face else 0, len(m)) if m[k]]
+        params = ", ".join(f"{_dump(names[k])}: %d" for k in cols)
+        parts = ['"frame": %d', f'"{"faps" if face else "baps"}": {{{params}}}']
+        args = [track.frame_numbers[rows][:, None], track.values[rows][:, cols]]
+        if face and m[0]:
+            parts.append('"viseme": {' + ", ".join(f'"{f}": %d' for f in VISEME_FIELDS) + "}")
+            args.append(track.viseme[rows])
+        if face and m[1]:
+            parts.append('"expression": {' + ", ".join(f'"{f}": %d' for f in EXPRESSION_FIELDS)
+                         + "}")
+            args.append(track.expression[rows])
+        template = "      {" + ", ".join(parts) + "}"
+        for r, a in zip(rows.tolist(), np.concatenate(args, axis=1).tolist()):
+            lines[r] = template % tuple(a)
+    return lines
 
 
 def write_frames_json(animation: Animation | FapTrack | BapTrack) -> str:
@@ -527,27 +562,10 @@ def write_frames_json(animation: Animation | FapTrack | BapTrack) -> str:
         raise ValueError("the animation has neither a face nor a body track")
     rate = _rate_json((face or body).frame_rate)
     parts = [f'"format": "{FORMAT_NAME}"', f'"version": {FORMAT_VERSION}', f'"frame_rate": {_dump(rate)}']
-    fap_names = [f.name for f in faps()]
-    bap_names = [b.name for b in baps()]
     if face is not None:
-        frames = []
-        for i in range(face.nframes):
-            fr: dict = {"frame": int(face.frame_numbers[i])}
-            m = face.mask[i]
-            fr["faps"] = {fap_names[k]: int(face.values[i, k]) for k in range(2, NUM_FAPS) if m[k]}
-            if m[0]:
-                fr["viseme"] = dict(zip(VISEME_FIELDS, (int(x) for x in face.viseme[i])))
-            if m[1]:
-                fr["expression"] = dict(zip(EXPRESSION_FIELDS, (int(x) for x in face.expression[i])))
-            frames.append(fr)
-        parts.append('"face": ' + _track_json(face, frames, rate))
+        parts.append('"face": ' + _track_json(face, _frame_lines(face, True), rate))
     if body is not None:
-        frames = []
-        for i in range(body.nframes):
-            on = np.nonzero(body.mask[i])[0]
-            frames.append({"frame": int(body.frame_numbers[i]),
-                           "baps": {bap_names[k]: int(body.values[i, k]) for k in on}})
-        parts.append('"body": ' + _track_json(body, frames, rate))
+        parts.append('"body": ' + _track_json(body, _frame_lines(body, False), rate))
     if animation.info:
         try:
             parts.append('"info": ' + json.dumps(animation.info, ensure_ascii=False))

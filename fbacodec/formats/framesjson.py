@@ -394,14 +394,17 @@ class _Reader:
             # ',' or ']', and parses only if that '}' ends a frame (a proper prefix of an object
             # is never JSON); else the frames up to there are taken one by one
             block = None
-            if self.pos >= single_until:
-                m = _BLOCK_END.search(text, self.pos + _BLOCK_CHARS)
+            span = _BLOCK_CHARS
+            while block is None and self.pos >= single_until and span >= 256:
+                m = _BLOCK_END.search(text, self.pos + span)  # smaller blocks near the end
+                span >>= 4
                 if m is not None:
                     cut = m.start()
                     try:
                         block = json.loads("[" + text[self.pos:cut + 1] + "]")
                     except (ValueError, RecursionError):
-                        single_until = cut + 1
+                        if span < 256:
+                            single_until = cut + 1
             if block is not None:
                 self.pos = cut + 1
                 chunk.extend(block)

@@ -2,10 +2,10 @@
 """The large-input table of issue 11, measured again: time and peak memory of each reader on
 inputs built to be large, with the default limits and with the limits raised to admit them.
 
-Each case runs in a fresh process: it reads the input file into memory (as the CLI does), runs
-the reader once timed, then once under tracemalloc (numpy's arrays included) for the peak of
-what the reader allocates beyond the input text.  The target (issue 11): at most 20 x the input
-size + 100 MB.
+Each case runs in a fresh process: it reads the input file into memory (as the CLI does), then
+runs the reader once, timed, while a thread samples the resident set size every 2 ms: the peak
+is how far it rose above its level before the reader started (the input text included in that
+level).  The target (issue 11): at most 20 x the input size + 100 MB.
 
     python scripts/bench_limits.py                # the issue's sizes (about a minute)
     python scripts/bench_limits.py --scale 0.1    # a tenth of them
@@ -46,14 +46,26 @@ def run():
         return "read"
     except FbaCodecError as e:
         return type(e).__name__ + ": " + str(e).split(": ", 1)[-1][:70]
+import os, threading
+page = os.sysconf("SC_PAGE_SIZE")
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * page
+base = rss()
+peak = [base]
+stop = threading.Event()
+def sample():                          # the resident set, every 2 ms, while the reader runs
+    while not stop.is_set():
+        peak[0] = max(peak[0], rss())
+        stop.wait(0.002)
+th = threading.Thread(target=sample)
+th.start()
 t0 = time.perf_counter()
 outcome = run()
 dt = time.perf_counter() - t0
-import tracemalloc                     # numpy's arrays are traced too
-tracemalloc.start()
-run()
-peak = tracemalloc.get_traced_memory()[1]
-tracemalloc.stop()
+stop.set()
+th.join()
+peak = max(peak[0], rss()) - base
 print(json.dumps({{"seconds": dt, "peak_mb": peak / 2 ** 20, "outcome": outcome}}))
 """
 
@@ -80,12 +92,12 @@ def make_inputs(tmp: Path, scale: float) -> list[tuple[str, str, Path]]:
     out.append((f"frames JSON, {n:,} real frames", "frames", write("real.json", head + frames +
                                                                    "]}}\n")))
     n = int(10_000_000 * scale) // 3 * 3
-    nums = " ".join(f"{x:.4f}" for x in rng.normal(0, 0.1, n).tolist())
+    nums = " ".join(map(str, rng.integers(0, 10, n).tolist()))     # 2 bytes a number, as issue 11
     out.append((f"BT, one MFVec3f of {n:,} numbers", "bt", write("vec3f.bt", (
         "Group { children [ Shape { geometry IndexedFaceSet { coord Coordinate { point [ "
         + nums + " ] } } } ] }\n"))))
     n = int(10_000_000 * scale)
-    ints = " ".join(map(str, rng.integers(-1, 10000, n).tolist()))
+    ints = " ".join(map(str, rng.integers(0, 10, n).tolist()))
     out.append((f"BT, one MFInt32 of {n:,} numbers", "bt", write("int32.bt", (
         "Group { children [ Shape { geometry IndexedFaceSet { coordIndex [ " + ints
         + " ] } } ] }\n"))))

@@ -130,6 +130,10 @@ _TOKEN_BOUNDARY = frozenset(' \t\r\n\f\v,{}[]"#.')
 _FLOAT_CHARS = re.compile(r"[0-9eE+\-. \t\r\n\f\v,]*+\Z")
 _INT_CHARS = re.compile(r"[0-9+\- \t\r\n\f\v,]*+\Z")
 _LONG_TOKEN = re.compile(r"[^ \t\r\n\f\v,]{12}")
+# a token that does not start as a number (numpy reads a lone "+" as 0): the token path decides
+_BAD_FLOAT_START = re.compile(r"(?:\A|(?<=[ \t\r\n\f\v,]))(?![+-]?(?:[0-9]|\.[0-9]))"
+                              r"[^ \t\r\n\f\v,]")
+_BAD_INT_START = re.compile(r"(?:\A|(?<=[ \t\r\n\f\v,]))(?![+-]?[0-9])[^ \t\r\n\f\v,]")
 _SEP_LUT = np.zeros(256, bool)
 _SEP_LUT[np.frombuffer(_SEPS.encode(), np.uint8)] = True
 _MAX_INT_DIGITS = 40
@@ -503,7 +507,8 @@ class _Parser:
             return None
         seg = self.text[start:end]
         is_int = sft == "SFInt32"
-        if not (_INT_CHARS if is_int else _FLOAT_CHARS).match(seg):
+        if not (_INT_CHARS if is_int else _FLOAT_CHARS).match(seg) or \
+                (_BAD_INT_START if is_int else _BAD_FLOAT_START).search(seg):
             return None
         ncomp = nt.NCOMP.get(sft, 1)
         sep = _SEP_LUT[np.frombuffer(seg.encode("ascii"), np.uint8)]
@@ -540,7 +545,7 @@ class _Parser:
                 f = arr.astype(np.float32)
             if not np.isfinite(f).all():
                 return None                 # float32 overflow: reported with its token below
-            out = f.tolist() if ncomp == 1 else list(map(tuple, f.reshape(-1, ncomp).tolist()))
+            out = f.tolist() if ncomp == 1 else _vectors(f.reshape(-1, ncomp))
         self.buf.clear()
         self.pos = end
         self.next()                         # the ']'
@@ -1031,6 +1036,20 @@ class _Parser:
             self.next()
             return t.text
         raise self.expected(f"a value for {key}")
+
+
+def _vectors(a: np.ndarray) -> list[tuple]:
+    """The rows of ``a`` as tuples of Python floats: the columns' floats zipped (no list per row),
+    with the cyclic garbage collector paused (millions of new tuples would trigger it over and
+    over, for nothing: they hold no cycles)."""
+    import gc
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return list(zip(*a.T.tolist()))
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def _field_of(nd: nt.NodeDef, name: str) -> nt.FieldDef | None:

@@ -21,6 +21,7 @@ from ..errors import EncodeError, ParseError
 from ..bifs import nodetables as nt
 from ..limits import LimitError, Limits, resolve
 from ..float32 import format_float32, format_float32_array, to_float32
+from .bt import _vectors
 from .compare import diff, scenes_equal          # re-exported for convenience
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -544,7 +545,7 @@ def _mf_numbers(sft: str, v: list) -> list | None:
         f = arr.astype(np.float32)
     if not np.isfinite(f).all():
         return None
-    return f.tolist() if n == 1 else list(map(tuple, f.tolist()))
+    return f.tolist() if n == 1 else _vectors(f)
 
 
 def _in_ndt(node_type: str, ndt: str | None) -> bool:

@@ -270,7 +270,7 @@ PEAK_BYTES = 64 * 2 ** 20          # tracemalloc peak allowed for a crafted inpu
 STATS = {"cases": 0, "slowest": 0.0, "slowest_case": "", "peak": 0}
 
 
-def survive(fn, data, label: str = ""):
+def survive(fn, data, label: str = "", seconds: float = CASE_SECONDS):
     """Run ``fn(data)`` (any callable, e.g. an entry point's ``run``): return the FbaCodecError it
     raised (or None); anything else fails, as does taking longer than CASE_SECONDS or a
     BitstreamError without its bit position."""
@@ -287,18 +287,19 @@ def survive(fn, data, label: str = ""):
     STATS["cases"] += 1
     if dt > STATS["slowest"]:
         STATS["slowest"], STATS["slowest_case"] = dt, label
-    assert dt < CASE_SECONDS, f"{label}: {dt:.2f} s"
+    assert dt < seconds, f"{label}: {dt:.2f} s"
     if isinstance(err, BitstreamError):
         assert err.pos is not None, f"{label}: {err} has no bit position"
     return err
 
 
 def bounded(fn, data, label: str = "", peak_bytes: int = PEAK_BYTES):
-    """``survive`` under tracemalloc: also assert the peak allocation."""
+    """``survive`` under tracemalloc: also assert the peak allocation (tracemalloc slows an
+    allocating decoder two to three times: the time bound is three times CASE_SECONDS)."""
     import tracemalloc
     tracemalloc.start()
     try:
-        err = survive(fn, data, label)
+        err = survive(fn, data, label, 3 * CASE_SECONDS)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

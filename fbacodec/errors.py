@@ -75,3 +75,19 @@ class ParseError(FbaCodecError):
 class FormatWarning(UserWarning):
     """A repaired oddity of an input file (the reader went on).  Issued with ``warnings.warn``;
     the CLI prints each as one ``warning:`` line on stderr."""
+
+
+class ModelError(FbaCodecError):
+    """A face/body model (FDP, BDP, their tables, the scene graph they name) is unusable.
+
+    ``node`` names the node (type and DEF name, or its place), ``field`` the field at fault; the
+    message says what is wrong.  Raised before anything is deformed or written."""
+
+    def __init__(self, message: str, *, node: str | None = None, field: str | None = None):
+        self.message = message
+        self.node = node
+        self.field = field
+        where = node or ""
+        if field:
+            where = f"{where}.{field}" if where else field
+        super().__init__(f"{where}: {message}" if where else message)

@@ -27,6 +27,11 @@ def interval_weights(borders, values) -> np.ndarray:
       interval is not clipped (F < I_1 extrapolates it).
 
     Intervals on the far side of 0 get 0; so does everything at F = 0 (the neutral mesh).
+
+    **decision** (the page is silent): when 0 is the first border (no interval below 0), a
+    negative F extrapolates the first interval linearly, w_1 = F < 0 (the positive-side formula
+    read below I_1, as the single-interval rule does for [0, R]); when 0 is the last border, a
+    positive F extrapolates the last interval, w_K-1 = -F.  Both keep the motion continuous.
     """
     b = np.asarray(borders, dtype=np.float64)
     f = np.asarray(values, dtype=np.float64).reshape(-1, 1)
@@ -43,7 +48,12 @@ def interval_weights(borders, values) -> np.ndarray:
         w_pos[:, last] = np.maximum(f[:, 0] - lo[0, last], 0.0)
     if neg[0, first]:
         w_neg[:, first] = np.maximum(hi[0, first] - f[:, 0], 0.0)
-    return np.where(pos & (f >= 0), w_pos, 0.0) + np.where(neg & (f < 0), w_neg, 0.0)
+    w = np.where(pos & (f >= 0), w_pos, 0.0) + np.where(neg & (f < 0), w_neg, 0.0)
+    if b[0] == 0:
+        w[:, 0] += np.minimum(f[:, 0], 0.0)
+    if b[-1] == 0:
+        w[:, last] -= np.maximum(f[:, 0], 0.0)
+    return w
 
 
 def high_level_amplitudes(face_track, fap: int, select: int) -> np.ndarray:

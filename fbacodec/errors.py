@@ -77,6 +77,16 @@ class FormatWarning(UserWarning):
     the CLI prints each as one ``warning:`` line on stderr."""
 
 
+class OutputError(FbaCodecError):
+    """An output cannot be written where it was asked for (a directory or device, one of the
+    command's inputs, a missing or unwritable directory).  Nothing was written."""
+
+
+class LimitError(FbaCodecError):
+    """An input exceeds a resource limit (its count, size or depth); the message names the limit
+    and the number."""
+
+
 class ModelError(FbaCodecError):
     """A face/body model (FDP, BDP, their tables, the scene graph they name) is unusable.
 

@@ -56,3 +56,5 @@ cli.add_command(decode)
 cli.add_command(stats)
 cli.add_command(demo)
 # commands of other domains register here, one line each
+from .animate import animate  # noqa: E402
+cli.add_command(animate)

@@ -1,0 +1,1 @@
+"""Model exchange formats: glTF export of animated models (:mod:`.gltf_export`)."""

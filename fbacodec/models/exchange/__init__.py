@@ -1,1 +1,1 @@
-"""Model exchange formats: glTF export of animated models (:mod:`.gltf_export`)."""
+"""Model exchange: meshes and glTF morph targets in, FBA face models (BIFS scenes) out."""

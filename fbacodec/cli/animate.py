@@ -29,7 +29,8 @@ def load_model(model: str):
         default_model = getattr(models, "default_model", None)
         if default_model is not None:
             m = default_model(model)
-            return getattr(m, "stream", m), f"the {model} model"
+            stream = m[0] if isinstance(m, tuple) else getattr(m, "stream", m)
+            return stream, f"the {model} model"
         # the default models are not in this build yet: the synthetic ones stand in
         if model == "default-body":
             return models.synthetic_body(), "the synthetic body (no default model in this build)"

@@ -29,7 +29,7 @@ __all__ = ["FDP_ORDER", "FDP_GROUP_SIZES", "FaceDefMeshTable", "FaceDefTransform
            "BodyDefTableData", "HANIM_JOINTS", "scene_root", "walk", "find_nodes",
            "face_nodes", "body_nodes", "feature_points", "nodes_by_name", "joints",
            "face_def_tables", "body_def_tables", "node_label", "field_value",
-           "shape_coordinate", "polygon_triangles"]
+           "shape_coordinate", "polygon_triangles", "corner_colours"]
 
 #: feature points per group (models.md §1), and the FDP order: by group, then by integer index
 FDP_GROUP_SIZES = {2: 14, 3: 14, 4: 6, 5: 4, 6: 4, 7: 1, 8: 10, 9: 15, 10: 10, 11: 6}
@@ -184,24 +184,57 @@ def shape_coordinate(node: Node, owner: str, field: str) -> tuple[Node, Node]:
     return ifs, coord
 
 
-def polygon_triangles(coord_index, n_points: int, label: str) -> np.ndarray:
-    """Triangles (fan) of an IndexedFaceSet ``coordIndex`` (-1 ends a face)."""
+def polygon_triangles(coord_index, n_points: int, label: str, *, corners: bool = False):
+    """Triangles (fan) of an IndexedFaceSet ``coordIndex`` (-1 ends a face).  With ``corners``
+    also (positions in ``coordIndex`` of each triangle corner (n, 3), face number (n,))."""
     ci = np.asarray(coord_index, dtype=np.int64).reshape(-1)
     if len(ci) and (ci.max() >= n_points or ci.min() < -1):
         bad = int(ci[(ci >= n_points) | (ci < -1)][0])
         raise ModelError(f"index {bad} out of range for {n_points} points", node=label,
                          field="coordIndex")
-    tris = []
+    pos, faces = [], []
     ends = np.nonzero(ci == -1)[0].tolist()
     if not ends or ends[-1] != len(ci) - 1:
         ends.append(len(ci))
     start = 0
-    for e in ends:
-        face = ci[start:e]
+    for fno, e in enumerate(ends):
+        n = e - start
+        for k in range(1, n - 1):
+            pos.append((start, start + k, start + k + 1))
+            faces.append(fno)
         start = e + 1
-        for k in range(1, len(face) - 1):
-            tris.append((face[0], face[k], face[k + 1]))
-    return np.array(tris, dtype=np.int64).reshape(-1, 3)
+    pos = np.array(pos, dtype=np.int64).reshape(-1, 3)
+    tris = ci[pos] if len(pos) else np.zeros((0, 3), np.int64)
+    if corners:
+        return tris, pos, np.array(faces, dtype=np.int64)
+    return tris
+
+
+def corner_colours(ifs: Node, corner_pos: np.ndarray, face_of: np.ndarray, label: str):
+    """(n, 3, 3) colours of the triangle corners from the IndexedFaceSet's ``color`` (VRML rules:
+    colorPerVertex with/without colorIndex, per face with/without colorIndex), or None when it
+    has no Color node."""
+    color = ifs.fields.get("color")
+    if color is None or color.type != "Color":
+        return None
+    pal = np.asarray(color.fields.get("color", []), dtype=np.float64).reshape(-1, 3)
+    per_vertex = field_value(ifs, "colorPerVertex")
+    cidx = np.asarray(ifs.fields.get("colorIndex", []), dtype=np.int64).reshape(-1)
+    ci = np.asarray(ifs.fields.get("coordIndex", []), dtype=np.int64).reshape(-1)
+    if per_vertex:
+        src = cidx if len(cidx) else ci
+        if len(src) < (corner_pos.max() + 1 if len(corner_pos) else 0):
+            raise ModelError("is shorter than coordIndex", node=label, field="colorIndex")
+        ix = src[corner_pos]
+    else:
+        ix = cidx[face_of] if len(cidx) else face_of
+        if len(cidx) and len(cidx) <= (face_of.max() if len(face_of) else -1):
+            raise ModelError("has fewer entries than faces", node=label, field="colorIndex")
+        ix = np.repeat(ix[:, None], 3, axis=1)
+    if len(ix) and (ix.min() < 0 or ix.max() >= len(pal)):
+        raise ModelError(f"colour index {int(ix.max())} out of range for {len(pal)} colours",
+                         node=label, field="colorIndex" if len(cidx) else "color")
+    return pal[ix]
 
 
 @dataclass

@@ -179,16 +179,24 @@ def render_frames(frames, indices: Iterable[int] | None = None, *, width: int = 
         np.zeros((1, 3))
     ss = max(1, int(supersample))
     cam = Camera(allp, width * ss, height * ss, yaw=yaw, pitch=pitch)
-    tris = np.concatenate([inst.triangles + sum(len(world[j][0]) for j, _ in meshes[:k])
-                           for k, (i, inst) in enumerate(meshes)]) if meshes else \
-        np.zeros((0, 3), np.int64)
-    albedo = np.concatenate([np.broadcast_to(inst.colour, (len(world[i][0]), 3))
-                             for i, inst in meshes]) if meshes else np.zeros((0, 3))
+    # every triangle corner is its own vertex (per-face and per-corner colours need it);
+    # normals are smooth over the shared vertices of each mesh
+    corner_albedo = np.concatenate([
+        inst.corner_colours.reshape(-1, 3) if inst.corner_colours is not None
+        else np.broadcast_to(inst.colour, (len(inst.triangles) * 3, 3)) for _, inst in meshes]) \
+        if meshes else np.zeros((0, 3))
+    n_corners = len(corner_albedo)
+    tris = np.arange(n_corners, dtype=np.int64).reshape(-1, 3)
     out = []
     for n, t in enumerate(idx):
-        pts = np.concatenate([world[i][t] for i, _ in meshes]) if meshes else np.zeros((0, 3))
-        normals = _vertex_normals(pts, tris) @ cam.rotation.T
-        colours = _shade(normals, albedo)
+        pts, nrm = [], []
+        for i, inst in meshes:
+            p = world[i][t]
+            pts.append(p[inst.triangles.ravel()])
+            nrm.append(_vertex_normals(p, inst.triangles)[inst.triangles.ravel()])
+        pts = np.concatenate(pts) if pts else np.zeros((0, 3))
+        normals = (np.concatenate(nrm) if nrm else np.zeros((0, 3))) @ cam.rotation.T
+        colours = _shade(normals, corner_albedo)
         img = render_mesh(cam.project(pts), tris, colours, cam.width, cam.height)
         if ss > 1:
             img = img.reshape(height, ss, width, ss, 3).mean(axis=(1, 3))

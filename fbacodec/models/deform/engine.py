@@ -31,8 +31,8 @@ from ...animation import Animation
 from ...errors import ModelError
 from ...scene.model import BifsStream, Node
 from ..fapu import fapu as compute_fapu
-from ..fdp import (body_def_tables, body_nodes, face_def_tables, face_nodes, feature_points,
-                   field_value, joints, node_label, nodes_by_name, polygon_triangles,
+from ..fdp import (body_def_tables, body_nodes, corner_colours, face_def_tables, face_nodes,
+                   feature_points, field_value, joints, node_label, nodes_by_name, polygon_triangles,
                    scene_root, shape_coordinate)
 from .body import INTERPOLATIONS, ROTATION_ORDER, TRANSLATION_AXES, BAP_JOINTS, bap_joint_axes, \
     key_weights
@@ -73,6 +73,8 @@ class MeshInstance:
     triangles: np.ndarray            # (n, 3)
     colour: np.ndarray               # diffuse colour (3,)
     name: str
+    corner_colours: np.ndarray | None = None   # (n, 3, 3) from a Color node, else None
+    colours_per_vertex: bool = False  # the Color node is indexed by vertex (no colorIndex)
 
 
 @dataclass
@@ -209,11 +211,15 @@ class Deformer:
                 if geom is not None and geom.type == "IndexedFaceSet" and geom.fields.get("coord"):
                     ifs, coord = shape_coordinate(node, node_label(node), "geometry")
                     pts = np.asarray(coord.fields.get("point", []), dtype=np.float64).reshape(-1, 3)
-                    tris = polygon_triangles(ifs.fields.get("coordIndex", []), len(pts),
-                                             f"{node_label(node)} IndexedFaceSet")
+                    label = f"{node_label(node)} IndexedFaceSet"
+                    tris, pos, face_of = polygon_triangles(ifs.fields.get("coordIndex", []),
+                                                           len(pts), label, corners=True)
                     self._coord(coord)
-                    self.instances.append(MeshInstance(parent, node, coord, tris,
-                                                       _colour(node), node.name or node.type))
+                    self.instances.append(MeshInstance(
+                        parent, node, coord, tris, _colour(node), node.name or node.type,
+                        corner_colours(ifs, pos, face_of, label),
+                        bool(field_value(ifs, "colorPerVertex"))
+                        and not ifs.fields.get("colorIndex")))
                 return
             fields = _CHILD_FIELDS.get(node.type)
             if fields is None:

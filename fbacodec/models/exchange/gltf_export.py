@@ -165,13 +165,39 @@ def gltf_document(frames, *, name: str = "fbacodec"):
         if not len(inst.triangles):
             continue
         ct = d.coords[id(inst.coordinate)]
-        N = len(ct.neutral)
-        pos = ct.neutral.astype(np.float32)
-        prim = g.Primitive(attributes=g.Attributes(
-            POSITION=blob.accessor(pos, "VEC3", target=g.ARRAY_BUFFER, minmax=True)),
-            indices=blob.accessor(inst.triangles.astype(np.uint32).ravel(), "SCALAR",
-                                  target=g.ELEMENT_ARRAY_BUFFER))
-        colour = tuple(np.round(inst.colour, 6).tolist())
+        targets = list(zip(ct.indices, ct.vectors))
+        if inst.corner_colours is not None and not inst.colours_per_vertex:
+            # colours per face or per corner: every triangle corner becomes its own vertex
+            # (positions and morph targets gathered by corner, still exact)
+            corner = inst.triangles.ravel()
+            pos = ct.neutral[corner].astype(np.float32)
+            tri_idx = np.arange(len(corner), dtype=np.uint32)
+            colours = inst.corner_colours.reshape(-1, 3)
+            expanded = []
+            for idx, vec in targets:
+                dense = np.zeros((len(ct.neutral), 3))
+                np.add.at(dense, idx, vec)
+                moved = np.nonzero(np.any(dense[corner] != 0, axis=1))[0]
+                expanded.append((moved, dense[corner][moved]))
+            targets = expanded
+        else:
+            pos = ct.neutral.astype(np.float32)
+            tri_idx = inst.triangles.astype(np.uint32).ravel()
+            colours = None
+            if inst.corner_colours is not None:        # per vertex: corner colour = vertex colour
+                colours = np.zeros((len(pos), 3))
+                colours[inst.triangles.ravel()] = inst.corner_colours.reshape(-1, 3)
+        N = len(pos)
+        attrs = g.Attributes(POSITION=blob.accessor(pos, "VEC3", target=g.ARRAY_BUFFER,
+                                                    minmax=True))
+        if colours is not None:
+            attrs.COLOR_0 = blob.accessor(colours.astype(np.float32), "VEC3",
+                                          target=g.ARRAY_BUFFER)
+        prim = g.Primitive(attributes=attrs,
+                           indices=blob.accessor(tri_idx, "SCALAR",
+                                                 target=g.ELEMENT_ARRAY_BUFFER))
+        colour = (1.0, 1.0, 1.0) if colours is not None else \
+            tuple(np.round(inst.colour, 6).tolist())
         if colour not in materials:
             gl.materials.append(g.Material(
                 name=f"diffuse {colour}", doubleSided=True,
@@ -180,11 +206,11 @@ def gltf_document(frames, *, name: str = "fbacodec"):
                     roughnessFactor=0.7)))
             materials[colour] = len(gl.materials) - 1
         prim.material = materials[colour]
-        n_t = len(ct.indices)
+        n_t = len(targets)
         mesh = g.Mesh(name=inst.name, primitives=[prim])
         if n_t:
             prim.targets = [g.Attributes(POSITION=blob.sparse_target(N, idx, vec))
-                            for idx, vec in zip(ct.indices, ct.vectors)]
+                            for idx, vec in targets]
             mesh.weights = [0.0] * n_t
             mesh.extras = {"targetNames": list(ct.labels)}
         gl.meshes.append(mesh)

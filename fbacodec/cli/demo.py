@@ -57,6 +57,9 @@ def demo(output_dir, seconds, fps, plot):
         if plot:
             from .plot import plot_bits_per_frame
             files.append(("demo-bits.png", plot_bits_per_frame(st, "fbacodec demo")))
+        from .animate import demo_model_files
+        pictures = demo_model_files(anim)                # the default model moved by it
+        files += pictures
         out.mkdir(parents=True, exist_ok=True)
         write([(str(out / n), c) for n, c in files])
         click.echo(format_stats(st, str(out / "demo.fba")), nl=False)
@@ -67,3 +70,4 @@ def demo(output_dir, seconds, fps, plot):
                    f"{check.max_error['face']} FAPU / {check.max_error['body']} x 1e-5 rad, "
                    f"within half a step)")
         click.echo(f"files in {out}/: " + ", ".join(n for n, _ in files))
+        click.echo("the default model moved by it: " + ", ".join(str(out / n) for n, _ in pictures))

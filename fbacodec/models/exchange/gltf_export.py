@@ -71,9 +71,11 @@ class _Blob:
         uniq, start = np.unique(idx, return_index=True)
         summed = np.add.reduceat(val, start, axis=0) if len(idx) else val
         summed = summed.astype(np.float32)
-        full_min = np.minimum(summed.min(axis=0), 0.0) if len(summed) else np.zeros(3)
-        full_max = np.maximum(summed.max(axis=0), 0.0) if len(summed) else np.zeros(3)
-        acc = g.Accessor(componentType=g.FLOAT, count=count, type="VEC3",
+        # min/max of the whole accessor: the zeros count only where some vertex is not listed
+        zero = np.zeros(3) if len(uniq) < count else np.full(3, np.nan)
+        full_min = np.fmin(summed.min(axis=0), zero) if len(summed) else np.zeros(3)
+        full_max = np.fmax(summed.max(axis=0), zero) if len(summed) else np.zeros(3)
+        acc = g.Accessor(componentType=g.FLOAT, count=count, type="VEC3", byteOffset=None,
                          min=full_min.astype(float).tolist(), max=full_max.astype(float).tolist())
         if len(uniq):
             acc.sparse = g.Sparse(count=len(uniq),

@@ -101,6 +101,31 @@ class CoordTargets:
                 self._dense = (aff, B.reshape(len(self.indices), -1))
         return self._dense
 
+    def blocks(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """The targets as dense blocks over vertex groups: the affected vertices grouped by the
+        set of targets that move them; per group (flat xyz rows (3g,), target numbers (k,),
+        block (3g, k)).  Their products cost exactly the non-zero entries (a FaceDefMesh region
+        is small), where one dense matrix over every affected vertex costs about ten times more."""
+        if getattr(self, "_blocks", None) is None:
+            aff, B = self.dense()
+            self._blocks = []
+            if len(aff):
+                n_t = len(self.indices)
+                B3 = B.reshape(n_t, len(aff), 3)
+                moved = np.zeros((n_t, len(aff)), bool)
+                for t, idx in enumerate(self.indices):
+                    moved[t, np.searchsorted(aff, idx)] = True
+                keys = np.packbits(moved, axis=0).T
+                _, group = np.unique(keys, axis=0, return_inverse=True)
+                group = group.reshape(-1)
+                for g in range(group.max() + 1):
+                    rows = np.nonzero(group == g)[0]
+                    tg = np.nonzero(moved[:, rows[0]])[0]
+                    block = B3[tg][:, rows].transpose(1, 2, 0).reshape(len(rows) * 3, len(tg))
+                    cols = (aff[rows][:, None] * 3 + np.arange(3)).ravel()
+                    self._blocks.append((cols, tg, np.ascontiguousarray(block)))
+        return self._blocks
+
     def columns(self) -> np.ndarray:
         """Flat (x, y, z) rows of the affected vertices, (A*3,)."""
         aff, _ = self.dense()
@@ -131,7 +156,8 @@ class Frames:
         return len(self.times)
 
     def local_points(self, coordinate: Node) -> np.ndarray:
-        """(T, N, 3) points of ``coordinate`` in its own frame (a view; do not write to it)."""
+        """(T, N, 3) points of ``coordinate`` in its own frame (a strided view of a vertex-major
+        array; do not write to it)."""
         key = id(coordinate)
         if key not in self._local:
             ct = self.deformer.coords.get(key)
@@ -142,20 +168,35 @@ class Frames:
             # whole rows, several times faster than scattering along the vertex axis
             out = np.empty((N * 3, T))
             out[:] = ct.neutral.reshape(-1, 1)
-            aff, B = ct.dense()
-            if len(aff):
-                out[ct.columns()] += ct.dense_t() @ self.weights[key].T
-            self._local[key] = out.reshape(N, 3, T).transpose(2, 0, 1)
+            if ct.indices:
+                wt = np.ascontiguousarray(self.weights[key].T)          # (n_targets, T)
+                for cols, tg, block in ct.blocks():
+                    out[cols] += block @ wt[tg]
+            self._local[key] = out.reshape(N, 3, T)
+        return self._local[key].transpose(2, 0, 1)
         return self._local[key]
 
     def world_points(self, instance: int | MeshInstance) -> np.ndarray:
-        """(T, N, 3) points of a mesh instance in world coordinates."""
+        """(T, N, 3) points of a mesh instance in world coordinates (a strided view of a
+        vertex-major (N, 3, T) array)."""
         inst = self.deformer.instances[instance] if isinstance(instance, int) else instance
-        p = self.local_points(inst.coordinate)
+        self.local_points(inst.coordinate)
+        p = self._local[id(inst.coordinate)]                 # (N, 3, T)
         m = self.world[inst.parent]
-        out = np.matmul(p, m[:, :3, :3].transpose(0, 2, 1))
-        out += m[:, None, :3, 3]
-        return out
+        if np.array_equal(m[:, :3, :3], np.broadcast_to(np.eye(3), m[:, :3, :3].shape)):
+            return (p + m[:, :3, 3].T[None]).transpose(2, 0, 1)      # translation only
+        out = np.empty(p.shape)
+        tmp = np.empty(p.shape[::2])
+        # out[n, i, t] = sum_j R[t, i, j] p[n, j, t] + tr[t, i]: nine (N, T) multiply-adds in
+        # the vertex-major layout, far cheaper than T tiny (N x 3) @ (3 x 3) products
+        for i in range(3):
+            o = out[:, i, :]
+            np.multiply(p[:, 0, :], m[:, i, 0], out=o)
+            for j in (1, 2):
+                np.multiply(p[:, j, :], m[:, i, j], out=tmp)
+                o += tmp
+            o += m[:, i, 3]
+        return out.transpose(2, 0, 1)
 
 
 def _rotation_matrix(axis_angle) -> np.ndarray:

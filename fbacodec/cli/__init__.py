@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import click
 
-from .. import __version__
+from .. import __version__, native
 from .commands import decode, encode, stats
 from .common import CONTEXT, CliError
 from .demo import demo
@@ -24,7 +24,8 @@ __all__ = ["cli", "main", "CliError"]
 
 
 @click.group(context_settings=CONTEXT)
-@click.version_option(__version__, "-V", "--version", prog_name="fbacodec")
+@click.version_option(__version__, "-V", "--version", prog_name="fbacodec",
+                      message=f"%(prog)s, version %(version)s ({native.implementation()})")
 def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.
 

@@ -28,10 +28,12 @@ FAPU_POINTS = {
 _AXES = "xyz"
 
 
-def fapu(points: dict[str, np.ndarray], *, where: str = "FDP.featurePointsCoord") -> dict[str, float]:
+def fapu(points: dict[str, np.ndarray], *,
+         where: str = "FDP.featurePointsCoord") -> dict[str, float]:
     """``{"IRISD", "ES", "ENS", "MNS", "MW", "AU"}`` -> model units per FAP unit.
 
-    ``points``: feature point name -> (3,) neutral position (:func:`fbacodec.models.fdp.feature_points`).
+    ``points``: feature point name -> (3,) neutral position
+    (:func:`fbacodec.models.fdp.feature_points`).
     """
     needed = sorted({p for a, b, _ in FAPU_POINTS.values() for p in (a, b)},
                     key=lambda s: tuple(int(x) for x in s.split(".")))

@@ -142,7 +142,8 @@ def _vec3_array(value, node: Node, field: str) -> np.ndarray:
     try:
         a = np.asarray(value, dtype=np.float64).reshape(-1, 3)
     except (TypeError, ValueError):
-        raise ModelError("is not a list of 3D vectors", node=node_label(node), field=field) from None
+        raise ModelError("is not a list of 3D vectors", node=node_label(node),
+                         field=field) from None
     if not np.isfinite(a).all():
         raise ModelError("holds a non-finite value", node=node_label(node), field=field)
     return a

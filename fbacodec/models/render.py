@@ -128,8 +128,10 @@ def render_mesh(screen: np.ndarray, tris: np.ndarray, colours: np.ndarray, width
         vt = v[tri].astype(np.float32)
         a, b, c = vt[:, 0], vt[:, 1], vt[:, 2]
         ar = area[tri][:, None].astype(np.float32)
-        w0 = ((b[:, 0, None] - cx) * (c[:, 1, None] - cy) - (c[:, 0, None] - cx) * (b[:, 1, None] - cy)) / ar
-        w1 = ((c[:, 0, None] - cx) * (a[:, 1, None] - cy) - (a[:, 0, None] - cx) * (c[:, 1, None] - cy)) / ar
+        w0 = ((b[:, 0, None] - cx) * (c[:, 1, None] - cy)
+              - (c[:, 0, None] - cx) * (b[:, 1, None] - cy)) / ar
+        w1 = ((c[:, 0, None] - cx) * (a[:, 1, None] - cy)
+              - (a[:, 0, None] - cx) * (c[:, 1, None] - cy)) / ar
         w2 = 1.0 - w0 - w1
         inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0) & (px >= 0) & (py >= 0) & \
             (px < width) & (py < height)
@@ -188,7 +190,7 @@ def render_frames(frames, indices: Iterable[int] | None = None, *, width: int = 
     n_corners = len(corner_albedo)
     tris = np.arange(n_corners, dtype=np.int64).reshape(-1, 3)
     out = []
-    for n, t in enumerate(idx):
+    for t in idx:
         pts, nrm = [], []
         for i, inst in meshes:
             p = world[i][t]

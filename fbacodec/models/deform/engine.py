@@ -32,8 +32,8 @@ from ...errors import ModelError
 from ...scene.model import BifsStream, Node
 from ..fapu import fapu as compute_fapu
 from ..fdp import (body_def_tables, body_nodes, corner_colours, face_def_tables, face_nodes,
-                   feature_points, field_value, joints, node_label, nodes_by_name, polygon_triangles,
-                   scene_root, shape_coordinate)
+                   feature_points, field_value, joints, node_label, nodes_by_name,
+                   polygon_triangles, scene_root, shape_coordinate)
 from .body import INTERPOLATIONS, ROTATION_ORDER, TRANSLATION_AXES, BAP_JOINTS, bap_joint_axes, \
     key_weights
 from .face import high_level_amplitudes, interval_weights
@@ -405,7 +405,8 @@ class Deformer:
                     else:
                         tr = tr + a[:, None] * t.translation
                 translations[gi], rotations[gi], scales[gi] = tr, rot, sc
-                local = transform_matrix(tr, rot, sc, g.center, _rotation_matrix(g.scale_orientation))
+                local = transform_matrix(tr, rot, sc, g.center,
+                                         _rotation_matrix(g.scale_orientation))
             if g.parent < 0:
                 w_m = local if local is not None else np.broadcast_to(np.eye(4), (T, 4, 4)).copy()
             else:

@@ -108,7 +108,7 @@ def gltf_document(frames, *, name: str = "fbacodec"):
     gl.scene = 0
     blob = _Blob(gl)
     outer, inner = [], []
-    for gi, gn in enumerate(d.graph):
+    for gn in d.graph:
         label = gn.node.name or gn.node.type
         if gn.is_transform:
             sr = _rot(gn.scale_orientation)
@@ -163,7 +163,7 @@ def gltf_document(frames, *, name: str = "fbacodec"):
 
     # meshes: one per (Coordinate, triangles); morph targets per Coordinate
     materials: dict[tuple, int] = {}
-    for k, inst in enumerate(d.instances):
+    for inst in d.instances:
         if not len(inst.triangles):
             continue
         ct = d.coords[id(inst.coordinate)]

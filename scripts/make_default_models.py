@@ -21,7 +21,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fbacodec.models.defaults import MODEL_NAMES, build_model, model_bytes  # noqa: E402
+import json  # noqa: E402
+
+from fbacodec.models.defaults import MODEL_NAMES, build_model, default_face_points, model_bytes  # noqa: E402
 from fbacodec.scene.model import Node  # noqa: E402
 
 DATA = ROOT / "fbacodec" / "models" / "data"
@@ -165,9 +167,12 @@ def main(argv=None) -> int:
         print(f"wrote {args.png}")
         return 0
     bad = 0
-    for name in MODEL_NAMES:
-        data = model_bytes(build_model(name))
-        target = DATA / f"{name}.bifs"
+    files = [(f"{n}.bifs", lambda n=n: model_bytes(build_model(n))) for n in MODEL_NAMES]
+    files.append(("default-face-points.json",
+                  lambda: (json.dumps(default_face_points(), indent=1) + "\n").encode()))
+    for fname, make in files:
+        data = make()
+        target = DATA / fname
         if args.check:
             same = target.is_file() and target.read_bytes() == data
             print(f"{target.relative_to(ROOT)}: {'up to date' if same else 'DIFFERS'}")

@@ -556,7 +556,8 @@ def _stream(root: Node, ids: _Ids) -> BifsStream:
     return BifsStream(cfg, [AccessUnit(0, [SceneReplace(root, use_names=True)])])
 
 
-def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = True) -> Node:
+def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = True,
+               info: dict | None = None) -> Node:
     verts, tris, side_mouth, eye_centres, lower_copy, _ = _head_grid()
     # --- the inner parts ---
     eye_pts, eye_tris, eye_kind, _ = _eyeball()
@@ -683,6 +684,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
             shape, k = fp_index[name]
             fp[name] = shape_world[shape][k]
     fapu = _fapu(fp)
+    if info is not None:
+        info.update(fp_index=dict(fp_index), fp=dict(fp), face_vertices=verts, face_triangles=tris)
 
     # --- scene nodes ---
     fap_node = ids.node("FAP", "FAP")
@@ -868,6 +871,25 @@ def _high_level_table(fap_id, select, pattern, low_level, rows, fapu, shapes, sh
 # ============================================================================================
 # loading and writing
 
+def default_face_points() -> dict:
+    """The default face's feature points for model import (``default-face-points.json``): the
+    FACE mesh's vertex count and a digest of its triangles (to recognise the default topology
+    in an imported mesh) and, per feature point, its coordinates and its FACE vertex index
+    (None for points on other meshes or on none)."""
+    import hashlib
+    info: dict = {}
+    _face_node(_Ids(), info=info)
+    tris = np.ascontiguousarray(info["face_triangles"], dtype="<i8")
+    return {"format": "fbacodec-feature-points",
+            "about": "feature points of fbacodec's default face (scripts/make_default_models.py)",
+            "vertex_count": int(len(info["face_vertices"])),
+            "triangles_sha256": hashlib.sha256(tris.tobytes()).hexdigest(),
+            "points": {n: ({"vertex": int(info["fp_index"][n][1])}
+                           if info["fp_index"].get(n, ("", 0))[0] == "FACE" else {})
+                       | {"xyz": [float(v) for v in _f32(info["fp"][n])]}
+                       for n in FEATURE_POINTS}}
+
+
 def build_model(name: str) -> BifsStream:
     """Build a default model from scratch (what the shipped files hold)."""
     if name == "default-face":
@@ -881,9 +903,14 @@ def build_model(name: str) -> BifsStream:
 
 def model_bytes(stream: BifsStream) -> bytes:
     """The ``.bifs`` file of a model (encoded with its own useNames choice)."""
+    import warnings
     from ..containers.bifsfile import write_bifs_file
+    from ..errors import FormatWarning
     from ..scene.files import encode_scene
-    return write_bifs_file(*encode_scene(stream, stream.config))
+    with warnings.catch_warnings():
+        # the SceneReplace carries useNames itself: the names are transmitted
+        warnings.simplefilter("ignore", FormatWarning)
+        return write_bifs_file(encode_scene(stream, stream.config))
 
 
 # ============================================================================================
@@ -1152,5 +1179,5 @@ def default_model(name: str = "default") -> tuple[BifsStream, BifsConfig]:
         raise UnknownModelError(f"unknown default model {name!r} (known: "
                                 f"{', '.join(MODEL_NAMES)})")
     from ..scene.files import parse_scene
-    stream, cfg, _ = parse_scene(_shipped(name), "bifs", f"<{name}>")
-    return stream, cfg
+    scene = parse_scene(_shipped(name), "bifs", f"<{name}>")
+    return scene.stream, scene.config

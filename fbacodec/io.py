@@ -29,7 +29,7 @@ from .errors import FbaCodecError
 from .fileio import read_input_bytes
 
 __all__ = ["Format", "Input", "FORMATS", "register", "formats", "detect", "sniff", "read_input",
-           "UnknownFormatError", "ANIMATION", "SCENE"]
+           "UnknownFormatError", "ANIMATION", "SCENE", "NAMED_INPUTS", "register_name"]
 
 ANIMATION = "animation"
 SCENE = "scene"
@@ -79,12 +79,19 @@ class Format:
 
 
 FORMATS: dict[str, Format] = {}
+#: inputs named by a word instead of a file (``default`` -> the default model), name -> kind
+NAMED_INPUTS: dict[str, str] = {}
 
 
 def register(fmt: Format) -> Format:
     """Add (or replace) a format."""
     FORMATS[fmt.kind] = fmt
     return fmt
+
+
+def register_name(name: str, kind: str) -> None:
+    """Let ``name`` (when no such file exists) stand for an input of ``kind`` with no bytes."""
+    NAMED_INPUTS[name] = kind
 
 
 def formats(domain: str | None = None) -> list[Format]:
@@ -139,6 +146,8 @@ def read_input(path: str | os.PathLike, forced: str | None = None, default: str 
     """Read ``path`` (``-`` = stdin) whole and decide its format."""
     path = os.fspath(path)
     name = "<stdin>" if path == "-" else path
+    if path in NAMED_INPUTS and not forced and not Path(path).exists():
+        return Input(path, name, b"", FORMATS[NAMED_INPUTS[path]])
     if path != "-" and Path(path).is_dir():
         raise UnknownFormatError(f"{path}: is a directory, not an input file")
     data = read_input_bytes(path)
@@ -289,3 +298,6 @@ for _f in (
            _dump_scene("nhnt")),
 ):
     register(_f)
+
+# model inputs (glTF/GLB, OBJ, PLY meshes; the named default models) register themselves
+from .models.exchange import formats as _model_formats  # noqa: E402,F401

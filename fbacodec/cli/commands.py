@@ -18,11 +18,13 @@ from .common import (CONTEXT, GroupedCommand, check_output, echo_json, input_for
 
 ANIMATION_IN = "Animation input options (.fap / .bap / frames JSON -> .fba)"
 SCENE_IN = "Scene input options (.bt / .wrl / scene JSON / .bifs / .nhnt)"
+MODEL_IN = "Model input options (.glb / .gltf / .obj / .ply)"
 FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 
 
 @click.command(context_settings=CONTEXT, cls=GroupedCommand, groups={
-    ANIMATION_IN: animation.ENCODE_OPTIONS, SCENE_IN: scene.ENCODE_OPTIONS})
+    ANIMATION_IN: animation.ENCODE_OPTIONS, SCENE_IN: scene.ENCODE_OPTIONS,
+    MODEL_IN: scene.MODEL_OPTIONS})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
 @click.option("-o", "--output", metavar="FILE",
               help="Output ('-' = stdout): .fba for animation; .bifs, .nhnt, .json or .bt for a "
@@ -61,6 +63,18 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
               help="Reproduce GPAC's encoder quirks, for bit-exact comparison with MP4Box.")
 @click.option("--gpac-pad", is_flag=True,
               help="Pad access units where GPAC's decoder would misread their end.")
+@click.option("--feature-points", metavar="FILE.json",
+              help="Feature points of a mesh model: {\"points\": {\"2.1\": VERTEX or "
+                   "[x, y, z], ...}} (not needed for the default face's topology).")
+@click.option("--mapping", metavar="FILE.json|arkit|arkit-mirror",
+              help="Morph target -> FAP mapping (default: targets named like FAPs; ARKit "
+                   "names use the shipped ARKit mapping).")
+@click.option("--max-error", type=click.FloatRange(min=0, min_open=True), metavar="E",
+              help="Largest position/texture-coordinate error of the chosen quantiser, in "
+                   "model units (default: bounding-box diagonal / 1000).")
+@click.option("--amplitude", type=float, metavar="A",
+              help="FAP value at which a morph target without a mapping value is reached "
+                   "(default 1024).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the encoder's report as JSON on stdout.")
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")
@@ -68,14 +82,15 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 @click.pass_context
 def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
            no_skip, bap_steps, plane_start_codes, use_names, predictive, gpac_compat, gpac_pad,
-           as_json, verbose, input_format):
+           feature_points, mapping, max_error, amplitude, as_json, verbose, input_format):
     """Encode animation frames into an FBA stream, or a scene into a BIFS stream.
 
     INPUT is a .fap (face), a .bap (body) or a frames JSON file (face and/or body); give a face
     and a body (as two INPUTs or with --bap) to code both in one stream.  Tracks with different
     frame numbers are coded on the union of their frames.  A scene (.bt, .wrl, scene JSON, or
     a .bifs/.nhnt to re-encode) encodes to .bifs or .nhnt (default .bifs), or converts to
-    scene JSON or BT.
+    scene JSON or BT.  A mesh model (.glb/.gltf with morph targets, .obj, .ply) becomes an
+    MPEG-4 face model; 'default', 'default-face' and 'default-body' name the built-in models.
 
     \b
     Examples:
@@ -86,6 +101,8 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
       cat anger.fap | fbacodec encode - -o - > anger.fba
       fbacodec encode face.bt -o face.bifs --use-names
       fbacodec encode face.bt -o face.nhnt --gpac-compat     # MP4Box's bytes
+      fbacodec encode default -o default.bifs
+      fbacodec encode face.glb -o face.bifs --feature-points face-fp.json --mapping arkit
     """
     with reporting():
         paths = list(inputs) + ([bap_path] if bap_path else [])
@@ -109,14 +126,19 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
             refuse_options(ctx, animation.ENCODE_OPTIONS, "a scene")
             if len(ins) > 1:
                 raise click.UsageError("a scene is encoded on its own (one INPUT)")
+            if ins[0].kind not in scene.MESH_KINDS:
+                refuse_options(ctx, scene.MODEL_OPTIONS, ins[0].format.description)
+            model = {"feature_points": feature_points, "mapping": mapping,
+                     "max_error": max_error, "amplitude": amplitude}
             report = scene.encode(ins[0], output, use_names=use_names, predictive=predictive,
-                                  gpac_compat=gpac_compat, gpac_pad=gpac_pad)
+                                  gpac_compat=gpac_compat, gpac_pad=gpac_pad,
+                                  load_options={k: v for k, v in model.items() if v is not None})
             if as_json:
                 echo_json(report)
             elif verbose:
                 click.echo(f"fbacodec: wrote {output}", err=True)
             return
-        refuse_options(ctx, scene.ENCODE_OPTIONS, "animation frames")
+        refuse_options(ctx, scene.ENCODE_OPTIONS + scene.MODEL_OPTIONS, "animation frames")
         animation.encode(ins, output, as_json=as_json, verbose=verbose, fap_quant=fap_quant,
                          bap_quant=bap_quant, intra_period=intra_period, kbps=kbps,
                          ranges=ranges, skip=not no_skip, bap_step_table=bap_steps,

@@ -13,6 +13,9 @@ from .common import echo_json, write
 
 #: the options of ``encode`` that only scene inputs take (refused, by name, for animation)
 ENCODE_OPTIONS = ("use_names", "predictive", "gpac_compat", "gpac_pad")
+#: the options of ``encode`` that only mesh model inputs take (fbacodec.models.exchange)
+MODEL_OPTIONS = ("feature_points", "mapping", "max_error", "amplitude")
+MESH_KINDS = ("gltf", "obj", "ply")
 
 
 def _inputs_of(inp: Input) -> list[str]:
@@ -24,13 +27,16 @@ def _inputs_of(inp: Input) -> list[str]:
 
 
 def encode(inp: Input, output: str, *, use_names: bool = False, predictive: bool = False,
-           gpac_compat: bool = False, gpac_pad: bool = False) -> dict:
+           gpac_compat: bool = False, gpac_pad: bool = False,
+           load_options: dict | None = None) -> dict:
     """``fbacodec encode scene.bt -o scene.bifs|scene.nhnt|scene.json|scene.bt``: writes the
     output(s) and returns the report that ``--json`` prints."""
     if Path(output).suffix.lower() == ".fba":
         raise scene_files.SceneFileError(f"{output}: a scene encodes to .bifs or .nhnt (or "
                                          f".json/.bt), not .fba")
-    scene = inp.format.load(inp, gpac_compat=gpac_compat)
+    scene = inp.format.load(inp, gpac_compat=gpac_compat, **(load_options or {}))
+    # models (mesh imports, default models) keep their DEF names: BodyDefTables name nodes
+    use_names = use_names or bool(scene.meta.get("use_names"))
     kind = scene_files._output_kind(output)
     flags = {"use_names": use_names, "predictive": predictive, "gpac_compat": gpac_compat,
              "gpac_pad": gpac_pad}
@@ -40,6 +46,8 @@ def encode(inp: Input, output: str, *, use_names: bool = False, predictive: bool
     report = {"input": inp.name, "output": [p for p, _ in files],
                   "bytes": sum(len(d) for _, d in files),
               "access_units": len(scene.stream.access_units), **flags}
+    if "model" in scene.meta:
+        report["model"] = scene.meta["model"]
     if kind in ("bifs", "nhnt"):
         from ..containers.bifsfile import read_bifs_file
         from ..containers.nhnt import parse_nhnt

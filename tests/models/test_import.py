@@ -384,3 +384,70 @@ def test_not_a_gltf(tmp_path):
     p.write_bytes(b"glTF\x02\x00\x00\x00garbage")
     with pytest.raises(ParseError, match="x.glb"):
         load_mesh_model(p, feature_points=write_fps(tmp_path / "fp.json"))
+
+
+# --- the CLI: fbacodec encode MODEL -o model.bifs ----------------------------------------------
+
+def _run(args):
+    from click.testing import CliRunner
+    from fbacodec.cli import cli
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def test_cli_encode_mesh_model(tmp_path):
+    pos, tris = grid_mesh()
+    tg = targets_for(pos)
+    a = np.zeros_like(pos); a[:5, 2] = 0.01
+    tg["second_jaw"] = a
+    m = tmp_path / "m.json"
+    m.write_text(json.dumps({"targets": {"open_jaw": {"fap": 3, "value": 600},
+                                         "second_jaw": {"fap": 3, "value": 300},
+                                         "raise_b_midlip": {"fap": 5, "value": -400}}}))
+    glb = write_gltf(tmp_path / "face.glb", pos, tris, tg)
+    out = tmp_path / "face.bifs"
+    r = _run(["encode", glb, "-o", out, "--feature-points", write_fps(tmp_path / "fp.json"),
+              "--mapping", m, "--max-error", "0.0001", "--json"])
+    assert r.exit_code == 0, r.output
+    report = json.loads(r.stdout)
+    assert report["model"]["position_bits"] >= 10 and report["model"]["left_out"] == ["second_jaw"]
+    assert "fbacodec: warning:" in r.stderr and "'second_jaw'" in r.stderr
+    dec = parse_scene(out.read_bytes(), "bifs").stream
+    fdp = face_of(dec).fields["fdp"]
+    assert np.linalg.norm(deform(fdp, 3, 600) - (pos + tg["open_jaw"]), axis=1).max() <= 1e-4
+    st = _run(["stats", out])
+    assert st.exit_code == 0 and "QuantizationParameter" in st.output
+
+
+def test_cli_bad_model_is_one_line_and_no_output(tmp_path):
+    pos, tris = grid_mesh()
+    glb = write_gltf(tmp_path / "face.glb", pos, tris, targets_for(pos))
+    m = tmp_path / "m.json"
+    m.write_text(json.dumps({"targets": {"open_jaw": {"fap": 99}}}))
+    out = tmp_path / "face.bifs"
+    r = _run(["encode", glb, "-o", out, "--feature-points", write_fps(tmp_path / "fp.json"),
+              "--mapping", m])
+    assert r.exit_code == 1
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("fbacodec: error: ")
+    assert "targets.open_jaw.fap" in r.stderr and not out.exists()
+    # without feature points (not the default topology): a clear error, no output
+    r = _run(["encode", glb, "-o", out])
+    assert r.exit_code == 1 and "--feature-points" in r.stderr and not out.exists()
+
+
+def test_cli_model_options_refused_for_other_inputs(tmp_path):
+    bt = tmp_path / "s.bt"
+    bt.write_text("Group { children [ Shape {} ] }\n")
+    r = _run(["encode", bt, "-o", tmp_path / "s.bifs", "--max-error", "0.1"])
+    assert r.exit_code == 2 and "--max-error" in r.output
+    r = _run(["encode", "default-body", "-o", tmp_path / "b.bifs", "--mapping", "arkit"])
+    assert r.exit_code == 2 and "--mapping" in r.output
+
+
+@pytest.mark.parametrize("name", ["default-face", "default-body"])
+def test_cli_encode_default_models(tmp_path, name):
+    from fbacodec.models.defaults import _shipped
+    out = tmp_path / "m.bifs"
+    r = _run(["encode", name, "-o", out])
+    assert r.exit_code == 0, r.output
+    assert out.read_bytes() == _shipped(name)
+    assert "warning" not in r.stderr

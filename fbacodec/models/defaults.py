@@ -101,21 +101,21 @@ FAP_DIRECTION = {
 #   of the upper/lower eyelid of that eye; "brow": above the upper eyelid; "any": no restriction
 _REGION = {
     3: ("FACE", 0.070, "jaw"), 14: ("FACE", 0.070, "jaw"), 15: ("FACE", 0.070, "jaw"),
-    4: ("FACE", 0.013, "up"), 8: ("FACE", 0.011, "up"), 9: ("FACE", 0.011, "up"),
-    17: ("FACE", 0.016, "up"), 51: ("FACE", 0.013, "up"), 55: ("FACE", 0.011, "up"),
+    4: ("FACE", 0.0105, "up"), 8: ("FACE", 0.0105, "up"), 9: ("FACE", 0.0105, "up"),
+    17: ("FACE", 0.016, "up"), 51: ("FACE", 0.011, "up"), 55: ("FACE", 0.011, "up"),
     56: ("FACE", 0.011, "up"),
-    5: ("FACE", 0.013, "low"), 10: ("FACE", 0.011, "low"), 11: ("FACE", 0.011, "low"),
-    16: ("FACE", 0.016, "low"), 52: ("FACE", 0.013, "low"), 57: ("FACE", 0.011, "low"),
+    5: ("FACE", 0.0105, "low"), 10: ("FACE", 0.0105, "low"), 11: ("FACE", 0.0105, "low"),
+    16: ("FACE", 0.016, "low"), 52: ("FACE", 0.011, "low"), 57: ("FACE", 0.011, "low"),
     58: ("FACE", 0.011, "low"), 18: ("FACE", 0.016, "low"),
     6: ("FACE", 0.016, "any"), 7: ("FACE", 0.016, "any"), 12: ("FACE", 0.016, "any"),
     13: ("FACE", 0.016, "any"), 53: ("FACE", 0.018, "any"), 54: ("FACE", 0.018, "any"),
     59: ("FACE", 0.018, "any"), 60: ("FACE", 0.018, "any"),
-    19: ("FACE", 0.012, "lid_up"), 20: ("FACE", 0.012, "lid_up"),
-    21: ("FACE", 0.009, "lid_low"), 22: ("FACE", 0.009, "lid_low"),
+    19: ("FACE", 0.010, "lid_up"), 20: ("FACE", 0.010, "lid_up"),
+    21: ("FACE", 0.007, "lid_low"), 22: ("FACE", 0.007, "lid_low"),
     29: ("LEYEBALL", 0.0, "pupil"), 30: ("REYEBALL", 0.0, "pupil"),
-    31: ("FACE", 0.016, "brow"), 32: ("FACE", 0.016, "brow"), 33: ("FACE", 0.018, "brow"),
+    31: ("FACE", 0.012, "brow"), 32: ("FACE", 0.012, "brow"), 33: ("FACE", 0.018, "brow"),
     34: ("FACE", 0.018, "brow"), 35: ("FACE", 0.016, "brow"), 36: ("FACE", 0.016, "brow"),
-    37: ("FACE", 0.016, "brow"), 38: ("FACE", 0.016, "brow"),
+    37: ("FACE", 0.012, "brow_side"), 38: ("FACE", 0.012, "brow_side"),
     39: ("FACE", 0.028, "cheek"), 40: ("FACE", 0.028, "cheek"), 41: ("FACE", 0.022, "cheek"),
     42: ("FACE", 0.022, "cheek"),
     43: ("TONGUE", 0.030, "any"), 44: ("TONGUE", 0.030, "any"), 45: ("TONGUE", 0.035, "any"),
@@ -125,6 +125,12 @@ _REGION = {
     65: ("FACE", 0.030, "ear"), 66: ("FACE", 0.030, "ear"), 67: ("FACE", 0.030, "ear"),
     68: ("FACE", 0.030, "ear"),
 }
+
+# FAPs that move neighbouring points of one contour the same way: where their regions overlap
+# the weights are scaled to sum to at most 1, so that driving them together (a brow raised at
+# its three points) moves the skin as one piece instead of doubling between the points.  Their
+# radii keep each region off the other points, so every point still moves by exactly F x FAPU.
+_PARTITIONS = ((31, 32, 33, 34, 35, 36), (4, 8, 9), (5, 10, 11), (51, 55, 56), (52, 57, 58))
 
 # FaceDefTransforms: FAP -> (Transform, fieldId 1 rotation / 3 translation, axis or direction)
 _TRANSFORMS = {
@@ -518,7 +524,8 @@ def _face_colours(v: np.ndarray) -> np.ndarray:
     lip *= (z > 0.05)
     # brows: an arch over each eye
     arch = BROW_Y + 0.0015 - 900.0 * (ax - 0.030) ** 2
-    brow = _smoothstep(0.0042, 0.0022, np.abs(y - arch)) * _smoothstep(0.010, 0.013, ax)
+    thick = 0.0040 - 0.0016 * _smoothstep(0.02, 0.05, ax)          # thinner towards the ends
+    brow = _smoothstep(thick + 0.0018, thick, np.abs(y - arch)) * _smoothstep(0.009, 0.013, ax)
     brow *= y > EYE_Y + IRIS_R + 0.004
     brow *= _smoothstep(0.052, 0.046, ax) * (z > 0.04)
     # hair: above the hairline in front, lower at the back
@@ -740,6 +747,13 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
             pts = shape_pts[sname]
             fp_shape, fp_k = fp_index.get(FAP_FEATURE_POINT[k], (sname, 0))
             centre = pts[fp_k]
+            group = next((g for g in _PARTITIONS if k in g), None)
+            if group is not None:
+                # reach the nearest other point of the contour (and no further): the weights
+                # then share the skin between neighbouring points with no gap
+                radius = min(float(_region_distance(sel, 1.0, fp[FAP_FEATURE_POINT[o]],
+                                                    centre)[0])
+                             for o in group if o != k) * 0.999
             idx, dpos = _region_displacements(k, sname, sel, radius, pts, centre, side_mouth,
                                               fp[FAP_FEATURE_POINT[k]])
             dneg = -dpos
@@ -747,6 +761,17 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         if k in _TRANSFORMS:
             entry["tr"] = _TRANSFORMS[k]
         low_level[k] = entry
+    for group in _PARTITIONS:
+        sname = _REGION[group[0]][0]
+        total = np.zeros(len(shape_pts[sname]))
+        for k in group:
+            idx, dpos, _ = low_level[k]["mesh"][sname]
+            total[idx] += np.linalg.norm(dpos, axis=1)
+        scale = 1.0 / np.maximum(total, 1.0)
+        for k in group:
+            idx, dpos, _ = low_level[k]["mesh"][sname]
+            dpos = dpos * scale[idx, None]
+            low_level[k]["mesh"][sname] = (idx, dpos, -dpos)
 
     tables = []
     for k in range(3, 69):
@@ -805,12 +830,33 @@ def _region_displacements(k, sname, sel, radius, pts, centre, side_mouth, fp_pos
         d = np.zeros((len(idx), 3))
         d[:, 1] = np.abs(pts[idx, 0])          # per unit of AU: the side rises by |x| x angle
         return idx, d
-    dist = np.linalg.norm(pts - centre, axis=1)
+    dist = _region_distance(sel, radius, pts, centre)
     if sel == "jaw":
         w = _raised_cosine(dist, radius) * _smoothstep(MOUTH_Y - 0.003, MOUTH_Y - 0.024, pts[:, 1])
         w = w * (side_mouth <= 0)
     else:
         w = _raised_cosine(dist, radius)
+    return _select(k, sname, sel, w, pts, side_mouth, fp_pos, direction)
+
+
+def _region_distance(sel, radius, pts, centre) -> np.ndarray:
+    """The distance a region's falloff is a function of (anisotropic for lids and brows)."""
+    pts = np.atleast_2d(pts)
+    dist = np.linalg.norm(pts - centre, axis=1)
+    if sel in ("lid_up", "lid_low"):
+        # the lid is a wide band: distance scaled down along x, so the whole margin follows
+        dist = np.sqrt(((pts[:, 0] - centre[0]) / (EYE_HW * 1.25 / radius)) ** 2
+                       + (pts[:, 1] - centre[1]) ** 2 + (pts[:, 2] - centre[2]) ** 2)
+    if sel in ("brow", "brow_side"):
+        # the forehead rises with the brow (frontalis): the region reaches further up
+        dy = pts[:, 1] - centre[1]
+        dist = np.sqrt((pts[:, 0] - centre[0]) ** 2 + (np.where(dy > 0, 0.4, 1.0) * dy) ** 2
+                       + (pts[:, 2] - centre[2]) ** 2)
+    return dist
+
+
+def _select(k, sname, sel, w, pts, side_mouth, fp_pos, direction):
+    if sel != "jaw":
         x_side = np.sign(fp_pos[0])
         if sel == "up":
             w = w * (side_mouth == 1)
@@ -820,9 +866,10 @@ def _region_displacements(k, sname, sel, radius, pts, centre, side_mouth, fp_pos
             w = w * (pts[:, 1] > EYE_Y + _ROW_TOL) * (pts[:, 0] * x_side > 0)
         elif sel == "lid_low":
             w = w * (pts[:, 1] < EYE_Y - _ROW_TOL) * (pts[:, 0] * x_side > 0)
-        elif sel == "brow":
-            w = w * _smoothstep(EYE_Y + IRIS_R + 0.002, EYE_Y + IRIS_R + 0.007, pts[:, 1])
-            w = w * (pts[:, 0] * x_side > 0)
+        elif sel in ("brow", "brow_side"):
+            w = w * _smoothstep(EYE_Y + IRIS_R + 0.002, BROW_Y - 0.005, pts[:, 1])
+            if sel == "brow_side":                  # squeezing: towards the midline, one side
+                w = w * (pts[:, 0] * x_side > 0)
         elif sel == "cheek":
             w = w * _smoothstep(EYE_Y - IRIS_R - 0.001, EYE_Y - IRIS_R - 0.006, pts[:, 1])
             w = w * (pts[:, 0] * x_side > 0)

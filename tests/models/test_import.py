@@ -451,3 +451,34 @@ def test_cli_encode_default_models(tmp_path, name):
     assert r.exit_code == 0, r.output
     assert out.read_bytes() == _shipped(name)
     assert "warning" not in r.stderr
+
+
+def test_morph_targets_through_the_deformation_engine(tmp_path):
+    """glTF -> encode -> decode -> the deformation engine, each kept target's FAP alone at its
+    amplitude (one frame each) reproduces the target within --max-error; FAP 0 = neutral."""
+    engine = pytest.importorskip("fbacodec.models.deform")
+    from fbacodec.animation import Animation, FapTrack
+    pos, tris = grid_mesh()
+    tg = targets_for(pos)
+    up = np.zeros_like(pos); up[pos[:, 1] > 0.2, 1] = 0.03
+    down = np.zeros_like(pos); down[pos[:, 1] > 0.2, 1] = -0.01
+    tg.update({"up": up, "down": down})
+    m = tmp_path / "m.json"
+    plan = {"open_jaw": (3, 600), "raise_b_midlip": (5, -400), "up": (31, 500), "down": (31, -250)}
+    m.write_text(json.dumps({"targets": {t: {"fap": f, "value": v} for t, (f, v) in plan.items()}}))
+    E = 2e-4
+    s, _ = load_mesh_model(write_gltf(tmp_path / "f.glb", pos, tris, tg),
+                           feature_points=write_fps(tmp_path / "fp.json"), mapping=m, max_error=E)
+    dec = roundtrip(s)
+    d = engine.Deformer(dec)
+    track = FapTrack.empty(len(plan) + 1)
+    for row, (f, v) in enumerate(plan.values(), start=1):
+        track.values[row, f - 1] = v
+        track.mask[row, f - 1] = True
+    frames = d.evaluate(Animation(face=track))
+    (inst,) = [i for i in d.instances if i.shape.name == "FACE"]
+    pts = frames.world_points(inst)
+    assert np.linalg.norm(pts[0] - pos, axis=1).max() <= E
+    for row, name in enumerate(plan, start=1):
+        err = np.linalg.norm(pts[row] - (pos + tg[name]), axis=1).max()
+        assert err <= E, (name, err)

@@ -482,3 +482,44 @@ def test_morph_targets_through_the_deformation_engine(tmp_path):
     for row, name in enumerate(plan, start=1):
         err = np.linalg.norm(pts[row] - (pos + tg[name]), axis=1).max()
         assert err <= E, (name, err)
+
+
+# --- the quantiser choice (--max-error) -------------------------------------------------------
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from fbacodec.models.exchange.qp import choose_bits, snap  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), scale=st.floats(1e-3, 10.0),
+       rel=st.floats(1e-6, 0.2), n=st.integers(1, 40))
+def test_choose_bits_is_the_fewest_within_the_bound(seed, scale, rel, n):
+    v = np.random.default_rng(seed).uniform(-scale, scale, (n, 3)).astype(np.float32)
+    E = rel * scale
+    c = choose_bits(v, E)
+    err = np.linalg.norm(snap(v, c.lo, c.hi, c.bits).astype(np.float64) - v, axis=1).max()
+    assert err <= E and np.isclose(err, c.error)
+    if c.bits > 1:
+        worse = np.linalg.norm(snap(v, c.lo, c.hi, c.bits - 1).astype(np.float64) - v,
+                               axis=1).max()
+        assert worse > E
+    # snapped values are fixed points of the quantiser: the decoded model re-encodes to itself
+    s1 = snap(v, c.lo, c.hi, c.bits)
+    assert np.array_equal(snap(s1, c.lo, c.hi, c.bits), s1)
+
+
+def test_texture_coordinates_quantised_within_the_bound(tmp_path):
+    pos, tris = grid_mesh()
+    uv = (pos[:, :2] + 0.5).clip(0, 1)
+    E = 1e-3
+    s, _ = load_mesh_model(write_gltf(tmp_path / "t.glb", pos, tris, {}, uv=uv),
+                           feature_points=write_fps(tmp_path / "fp.json"), max_error=E)
+    dec = roundtrip(s)
+    fdp = face_of(dec).fields["fdp"]
+    qp = fdp.fields["faceSceneGraph"][0]
+    assert "textureCoordinateNbBits" in qp.fields and "textureCoordinateQuant" not in qp.fields
+    got = np.array(fdp.fields["faceSceneGraph"][1].fields["geometry"].fields["texCoord"]
+                   .fields["point"])
+    want = np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1)           # glTF v down -> VRML t up
+    assert np.linalg.norm(got - want, axis=1).max() <= E

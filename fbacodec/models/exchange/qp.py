@@ -5,9 +5,11 @@ category within ``max_error`` of the model's value after GPAC's float32 quantise
 dequantiser (``bifs.md`` §4.4): position3D (category 1: vertex positions and the Transform
 centres/translations the QP covers) and textureCoordinate (category 5).  Normals are never
 quantised: GPAC's normal quantiser is broken on both sides (``bifs.md`` §4.6), so the QP says
-``normalQuant FALSE`` and normals stay exact floats.  Colours and angles are left unquantised
-too (``colorQuant``/``angleQuant`` FALSE): the error bound is a length, which says nothing
-about a colour.  FaceDefMesh and BodyDefTable displacements have no category and stay exact.
+``normalQuant FALSE`` and normals stay exact floats.  Angles are left unquantised
+(``angleQuant`` FALSE) and colours too unless asked for (``colour=True``: the default 8-bit
+colour quantiser, whose values the default models use as they are): the error bound is a
+length, which says nothing about a colour.  FaceDefMesh and BodyDefTable displacements have no
+category and stay exact.
 
 The chosen values are *snapped*: :func:`snap` returns the dequantised values, so that a scene
 built from them encodes and decodes to itself, value for value.

@@ -21,6 +21,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests" / "models"))
 
 from fbacodec.models.defaults import _shipped, build_model, model_bytes  # noqa: E402
+from fbacodec.scene.files import parse_scene  # noqa: E402
 
 
 def best(f, n=3):
@@ -48,7 +49,7 @@ def arkit_glb(path: Path, n_side: int):
             tris += [(a, a + 1, a + n_side + 1), (a, a + n_side + 1, a + n_side)]
     rng = np.random.default_rng(0)
     targets = {}
-    for k, name in enumerate(names):
+    for name in names:
         c = rng.uniform(-0.06, 0.06, 2)
         w = np.exp(-((pos[:, :2] - c) ** 2).sum(1) / 0.0004)
         targets[name] = np.outer(w, rng.normal(0, 0.003, 3)) * (w > 1e-3)[:, None]
@@ -67,10 +68,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rows = []
     for name in ("default-face", "default-body", "default"):
-        tb, stream = best(lambda: build_model(name))
-        te, data = best(lambda: model_bytes(stream), 1)
-        from fbacodec.scene.files import parse_scene
-        td, _ = best(lambda: parse_scene(_shipped(name), "bifs"), 1)
+        tb, stream = best(lambda n=name: build_model(n))
+        te, data = best(lambda s=stream: model_bytes(s), 1)
+        td, _ = best(lambda n=name: parse_scene(_shipped(n), "bifs"), 1)
         rows.append((name, tb, te, td, len(data)))
     print(f"{'model':<22}{'build s':>9}{'encode s':>10}{'decode s':>10}{'bytes':>10}")
     for r in rows:

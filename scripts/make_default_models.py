@@ -1,7 +1,7 @@
 """Generate the default models shipped with fbacodec (deterministic) and a preview picture.
 
     python scripts/make_default_models.py            # writes fbacodec/models/data/*.bifs
-    python scripts/make_default_models.py --png docs/default-face.png [--view front|three-quarter|body]
+    python scripts/make_default_models.py --png docs/default-face.png [--model M --view body]
     python scripts/make_default_models.py --check    # the shipped files are what the builders make
 
 The preview is a small numpy z-buffer rasteriser (Lambert shading, per-vertex colours) of the
@@ -39,9 +39,10 @@ def _rotation_matrix(r) -> np.ndarray:
                      [t * x * z - s * y, t * y * z + s * x, t * z * z + c]])
 
 
-def flatten(node: Node, m=np.eye(4), out=None):
+def flatten(node: Node, m=None, out=None):
     """(triangles (n,3,3) world, colours (n,3,3)) of every Shape under ``node`` (neutral)."""
     out = [] if out is None else out
+    m = np.eye(4) if m is None else m
     if node is None:
         return out
     f = node.fields
@@ -51,8 +52,10 @@ def flatten(node: Node, m=np.eye(4), out=None):
         tr = np.array(f.get("translation", (0, 0, 0)))
         r = np.eye(4)
         r[:3, :3] = _rotation_matrix(f.get("rotation", (0, 0, 1, 0)))
-        a = np.eye(4); a[:3, 3] = tr + c
-        b = np.eye(4); b[:3, 3] = -c
+        a = np.eye(4)
+        a[:3, 3] = tr + c
+        b = np.eye(4)
+        b[:3, 3] = -c
         t = a @ r @ b
         m = m @ t
     if node.type == "Shape":
@@ -96,8 +99,9 @@ def render(parts, size=(640, 640), yaw=0.0, pitch=0.0, fit=None) -> np.ndarray:
     cx, cy = (lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2
     img = np.ones((H, W, 3)) * np.array([0.93, 0.94, 0.96])
     zbuf = np.full((H, W), -np.inf)
-    light = np.array([0.35, 0.45, 1.0]); light /= np.linalg.norm(light)
-    for tri_w, cols, pts, idx in parts:
+    light = np.array([0.35, 0.45, 1.0])
+    light /= np.linalg.norm(light)
+    for _, cols, pts, idx in parts:
         p = pts @ rot.T
         # smooth vertex normals
         fn = np.cross(p[idx[:, 1]] - p[idx[:, 0]], p[idx[:, 2]] - p[idx[:, 0]])
@@ -128,7 +132,8 @@ def render(parts, size=(640, 640), yaw=0.0, pitch=0.0, fit=None) -> np.ndarray:
             win = inside & (z > sub)
             if not win.any():
                 continue
-            n = (l0[..., None] * vn[tri[0]] + l1[..., None] * vn[tri[1]] + l2[..., None] * vn[tri[2]])
+            n = (l0[..., None] * vn[tri[0]] + l1[..., None] * vn[tri[1]]
+                 + l2[..., None] * vn[tri[2]])
             n /= np.linalg.norm(n, axis=-1, keepdims=True).clip(1e-12)
             c = l0[..., None] * cols[t, 0] + l1[..., None] * cols[t, 1] + l2[..., None] * cols[t, 2]
             shade = 0.28 + 0.72 * np.abs(n @ light)

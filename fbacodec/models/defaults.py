@@ -331,8 +331,7 @@ def _head_grid():
         pts[..., 2] = np.where(on_ball, np.maximum(pts[..., 2], zb + lid), pts[..., 2])
         pts[..., 2] = np.where(opening, zb - 0.0045, pts[..., 2])
     nr, nc = len(theta), len(phi)
-    verts = [np.array([0.0, HEAD_B, 0.0])] + list(pts.reshape(-1, 3)) + [np.array([0.0, -HEAD_B, 0.0])]
-    verts = np.array(verts)
+    verts = np.concatenate([[[0.0, HEAD_B, 0.0]], pts.reshape(-1, 3), [[0.0, -HEAD_B, 0.0]]])
     top, bottom = 0, nr * nc + 1
 
     def vid(i, j):
@@ -433,7 +432,8 @@ def _ellipsoid(centre, axes, n_rows=8, n_cols=14):
     for i in range(n_rows - 1):
         for j in range(n_cols):
             j1 = (j + 1) % n_cols
-            a, b, c, d = 1 + i * n_cols + j, 1 + (i + 1) * n_cols + j, 1 + (i + 1) * n_cols + j1, 1 + i * n_cols + j1
+            a, b = 1 + i * n_cols + j, 1 + (i + 1) * n_cols + j
+            c, d = 1 + (i + 1) * n_cols + j1, 1 + i * n_cols + j1
             tris += [(a, b, c), (a, c, d)]
     u = np.array(pts)
     tris = np.array(tris, dtype=np.int64)
@@ -450,14 +450,15 @@ def _teeth_arch(y_edge: float, height: float, z_front: float, n: int = 17):
     rad = 0.026
     cz = z_front - rad
     outer = np.stack([rad * np.sin(ang), np.zeros(n), cz + rad * np.cos(ang)], 1)
-    inner = np.stack([(rad - 0.004) * np.sin(ang), np.zeros(n), cz + (rad - 0.004) * np.cos(ang)], 1)
+    r_in = rad - 0.004
+    inner = np.stack([r_in * np.sin(ang), np.zeros(n), cz + r_in * np.cos(ang)], 1)
     rings = []
     for ring_y in (y_edge, y_edge + height):
         for arc in (outer, inner):
             r = arc.copy()
             r[:, 1] = ring_y
             rings.append(r)
-    pts = np.concatenate(rings)                      # 0: outer-edge 1: inner-edge 2: outer-gum 3: inner-gum
+    pts = np.concatenate(rings)          # rings: outer edge, inner edge, outer gum, inner gum
     o_e, i_e, o_g, i_g = (np.arange(n) + k * n for k in range(4))
     tris = []
     for a_, b_ in ((o_e, o_g), (o_g, i_g), (i_g, i_e), (i_e, o_e)):
@@ -634,8 +635,9 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         row = lambda yy: np.abs(verts[:, 1] - yy) < _ROW_TOL
         on_face(up_n, ex, EYE_Y + IRIS_R, front & row(EYE_Y + IRIS_R))
         on_face(low_n, ex, EYE_Y - IRIS_R, front & row(EYE_Y - IRIS_R))
-        on_face(outer, ex + s * EYE_HW, EYE_Y, front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW))
-        on_face(inner, ex - s * EYE_HW, EYE_Y, front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW))
+        beside = front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW)
+        on_face(outer, ex + s * EYE_HW, EYE_Y, beside)
+        on_face(inner, ex - s * EYE_HW, EYE_Y, beside)
         on_face(low_o, ex, EYE_Y - IRIS_R - 0.0045)
         on_face(up_o, ex, EYE_Y + IRIS_R + 0.0050)
         fp_index[pup] = ("LEYEBALL" if s > 0 else "REYEBALL", 0)
@@ -660,9 +662,9 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
                 front & (np.abs(verts[:, 1] - MOUTH_Y) < _ROW_TOL)
                 & (verts[:, 0] * s > abs(verts[fp_index["2.4" if s > 0 else "2.5"][1], 0]) + 1e-6))
     ear_x = HEAD_A + 0.010
-    for name, s, p in (("10.1", 1, (0.020, -0.012)), ("10.3", 1, (-0.004, -0.030)),
-                       ("10.5", 1, (-0.030, -0.012)), ("10.7", 1, (-0.024, -0.002)),
-                       ("10.9", 1, (0.010, -0.002))):
+    for name, p in (("10.1", (0.020, -0.012)), ("10.3", (-0.004, -0.030)),
+                    ("10.5", (-0.030, -0.012)), ("10.7", (-0.024, -0.002)),
+                    ("10.9", (0.010, -0.002))):
         on_face3(name, (ear_x, p[0], p[1]), 1)
         right = {"10.1": "10.2", "10.3": "10.4", "10.5": "10.6", "10.7": "10.8",
                  "10.9": "10.10"}[name]
@@ -709,7 +711,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         return s
 
     face_shape = shape("FACE", verts, tris, _SKIN,
-                       color=Node("Color", {"color": _vec_list(_snap_colour(_face_colours(verts)))}),
+                       color=Node("Color", {"color": _vec_list(
+                           _snap_colour(_face_colours(verts)))}),
                        creaseAngle=1.0)
     upper_teeth = shape("UPPER_TEETH", up_teeth, up_teeth_tris, (0.941, 0.929, 0.878),
                         creaseAngle=0.5)
@@ -739,7 +742,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
 
     # --- low-level tables ---
     rows = {r.fap: r for r in faps()}
-    low_level: dict[int, dict] = {}          # fap -> {"mesh": {shape: (idx, Dpos, Dneg)}, "tr": ...}
+    # fap -> {"mesh": {shape: (idx, Dpos, Dneg)}, "tr": transform entry or None}
+    low_level: dict[int, dict] = {}
     for k in range(3, 69):
         entry: dict = {"mesh": {}, "tr": None}
         if k in _REGION:
@@ -1007,7 +1011,8 @@ _SHOES = (0.149, 0.110, 0.086)
 
 # (joint, segment name, a, b, radius at a, at b, cross-section scale (x, z), colour)
 _SEGMENTS: tuple = (
-    ("sacroiliac", "pelvis", (0, 0.85, 0.0), (0, 1.03, -0.01), 0.150, 0.140, (1.0, 0.72), _TROUSERS),
+    ("sacroiliac", "pelvis", (0, 0.85, 0.0), (0, 1.03, -0.01), 0.150, 0.140, (1.0, 0.72),
+     _TROUSERS),
     ("vl5", "l5", (0, 1.00, -0.005), (0, 1.17, -0.010), 0.138, 0.140, (1.0, 0.70), _SHIRT),
     ("vl1", "l1", (0, 1.12, -0.010), (0, 1.28, -0.005), 0.140, 0.150, (1.0, 0.72), _SHIRT),
     ("vt6", "t6", (0, 1.24, -0.005), (0, 1.38, -0.010), 0.152, 0.165, (1.0, 0.72), _SHIRT),
@@ -1115,7 +1120,8 @@ def _seams():
                     [(0,), (-40000,), (-80000,), (-120000,), (-160000,), (30000,)]))
         out.append((f"{side}_thigh", f"{side}_knee", [f"{side}_knee_flexion"],
                     [(0,), (40000,), (80000,), (120000,), (160000,), (-20000,)]))
-        out.append(("t1", f"{side}_shoulder", [f"{side}_shoulder_flexion", f"{side}_shoulder_abduct"],
+        out.append(("t1", f"{side}_shoulder",
+                    [f"{side}_shoulder_flexion", f"{side}_shoulder_abduct"],
                     [(f, s * a) for f in (0, -80000, -160000) for a in (0, 80000, 160000)]))
     return out
 

@@ -3,7 +3,6 @@ feature points and the deformation tables they carry (deformation.md, models.md)
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -47,8 +46,10 @@ def _points(node: Node) -> np.ndarray:
 
 
 def _fapu(fp):
-    return {"IRISD": (fp["3.1"][1] - fp["3.3"][1]) / 1024, "ES": (fp["3.5"][0] - fp["3.6"][0]) / 1024,
-            "ENS": (fp["3.5"][1] - fp["9.15"][1]) / 1024, "MNS": (fp["9.15"][1] - fp["2.2"][1]) / 1024,
+    return {"IRISD": (fp["3.1"][1] - fp["3.3"][1]) / 1024,
+            "ES": (fp["3.5"][0] - fp["3.6"][0]) / 1024,
+            "ENS": (fp["3.5"][1] - fp["9.15"][1]) / 1024,
+            "MNS": (fp["9.15"][1] - fp["2.2"][1]) / 1024,
             "MW": (fp["8.3"][0] - fp["8.4"][0]) / 1024, "AU": 1e-5}
 
 
@@ -125,11 +126,11 @@ def test_every_low_level_fap_has_a_table_moving_its_point_by_f_fapu(built):
         trs = t.fields.get("faceDefTransform", [])
         assert meshes or trs, k
         for m in meshes:
-            I = m.fields["intervalBorders"]
+            borders = m.fields["intervalBorders"]
             idx = m.fields["coordIndex"]
             D = np.array(m.fields["displacements"])
-            assert len(D) == len(idx) * (len(I) - 1)
-            assert len(I) == 2 or 0 in I
+            assert len(D) == len(idx) * (len(borders) - 1)
+            assert len(borders) == 2 or 0 in borders
             shape = m.fields["faceSceneGraphNode"]
             assert shape.type == "Shape" and shape.node_id is not None
             if shape.name != "FACE" or k in (47,):
@@ -141,10 +142,10 @@ def test_every_low_level_fap_has_a_table_moving_its_point_by_f_fapu(built):
             inside = [int(c) for c in same if int(c) in idx]
             assert len(inside) == 1, k               # the point's vertex (one lip's copy)
             v = inside[0]
-            pos_interval = len(I) - 2
-            d = D.reshape(len(idx), len(I) - 1, 3)[idx.index(v), pos_interval]
+            pos_interval = len(borders) - 2
+            d = D.reshape(len(idx), len(borders) - 1, 3)[idx.index(v), pos_interval]
             assert np.array_equal(d, FAP_DIRECTION[k]), (k, d)
-            if len(I) == 3:                          # negative side: per unit towards -F
+            if len(borders) == 3:                          # negative side: per unit towards -F
                 assert np.array_equal(D.reshape(len(idx), 2, 3)[idx.index(v), 0],
                                       -np.array(FAP_DIRECTION[k]))
         for tr in trs:
@@ -202,11 +203,11 @@ def test_visemes_and_expressions_are_sums_of_low_level_tables(built):
                 continue
             idx = m.fields["coordIndex"]
             if v in idx:
-                I = m.fields["intervalBorders"]
-                D = np.array(m.fields["displacements"]).reshape(len(idx), len(I) - 1, 3)
-                side = len(I) - 2 if value > 0 else 0
+                borders = m.fields["intervalBorders"]
+                D = np.array(m.fields["displacements"]).reshape(len(idx), len(borders) - 1, 3)
+                side = len(borders) - 2 if value > 0 else 0
                 expected += u[faps()[k - 1].unit] * abs(value) / 63 * D[idx.index(v), side] * (
-                    1 if value > 0 or len(I) == 3 else -1)
+                    1 if value > 0 or len(borders) == 3 else -1)
     got = np.array(joy.fields["displacements"])[joy.fields["coordIndex"].index(v)]
     assert np.allclose(got, expected, rtol=1e-6, atol=1e-12) and got[1] > 0   # corner up
     # aa (viseme 10) opens the jaw: the JAW Transform translates down

@@ -1,4 +1,5 @@
-"""Model import: glTF/GLB morph targets, OBJ/PLY meshes -> FBA face models (fbacodec.models.exchange).
+"""Model import: glTF/GLB morph targets, OBJ/PLY meshes -> FBA face models
+(fbacodec.models.exchange).
 
 Every model is generated in the test (pygltflib / trimesh); nothing is read from shared files.
 The oracle for a morph target is deformation.md §2 evaluated here by hand on the *decoded*
@@ -9,7 +10,6 @@ scene: driving the target's FAP alone at its amplitude reproduces the target wit
 from __future__ import annotations
 
 import json
-import warnings
 
 import numpy as np
 import pygltflib
@@ -23,7 +23,7 @@ from fbacodec.models.exchange.build import MorphTargetWarning, mirror_fap
 from fbacodec.models.synthetic import FEATURE_POINTS
 from fbacodec.scene.compare import diff
 from fbacodec.scene.files import parse_scene
-from fbacodec.tables import fap_by_name, faps
+from fbacodec.tables import faps
 
 # --- a small face-like mesh: a grid on z = f(x, y) closed by a back plate ----------------------
 
@@ -142,17 +142,17 @@ def deform(fdp, fap: int, F: float) -> np.ndarray:
             continue
         for m in t.fields["faceDefMesh"]:
             assert m.fields["faceSceneGraphNode"] is shape
-            I = m.fields["intervalBorders"]
-            K = len(I)
+            borders = m.fields["intervalBorders"]
+            K = len(borders)
             idx = np.array(m.fields["coordIndex"])
             D = np.array(m.fields["displacements"]).reshape(len(idx), K - 1, 3)
             if K == 2:
                 pts[idx] += unit * F * D[:, 0]
                 continue
-            z = I.index(0)
+            z = borders.index(0)
             w = np.zeros(K - 1)
             for k in range(K - 1):
-                lo, hi = I[k], I[k + 1]
+                lo, hi = borders[k], borders[k + 1]
                 if F >= 0 and lo >= 0:
                     w[k] = min(max(F - lo, 0), hi - lo) if (k < K - 2 or F <= hi) else F - lo
                 elif F < 0 and hi <= 0:
@@ -199,8 +199,10 @@ def test_morph_targets_reproduced_after_encode_decode(tmp_path):
 
 def test_positive_and_negative_targets_share_one_table(tmp_path):
     pos, tris = grid_mesh()
-    up = np.zeros_like(pos); up[pos[:, 1] > 0.2, 1] = 0.03
-    down = np.zeros_like(pos); down[pos[:, 1] > 0.2, 1] = -0.01
+    up = np.zeros_like(pos)
+    up[pos[:, 1] > 0.2, 1] = 0.03
+    down = np.zeros_like(pos)
+    down[pos[:, 1] > 0.2, 1] = -0.01
     m = tmp_path / "m.json"
     m.write_text(json.dumps({"targets": {"up": {"fap": 31, "value": 500},
                                          "down": {"fap": 31, "value": -250}}}))
@@ -219,8 +221,10 @@ def test_positive_and_negative_targets_share_one_table(tmp_path):
 
 def test_same_fap_same_sign_keeps_first_and_warns(tmp_path):
     pos, tris = grid_mesh()
-    a = np.zeros_like(pos); a[:10, 2] = 0.01
-    b = np.zeros_like(pos); b[10:20, 2] = 0.02
+    a = np.zeros_like(pos)
+    a[:10, 2] = 0.01
+    b = np.zeros_like(pos)
+    b[10:20, 2] = 0.02
     m = tmp_path / "m.json"
     m.write_text(json.dumps({"targets": {"first": {"fap": 59, "value": 300},
                                          "second": {"fap": 59, "value": 100}}}))
@@ -250,8 +254,10 @@ def test_targets_named_like_faps_and_amplitude(tmp_path):
 
 def test_arkit_mapping_and_mirror(tmp_path):
     pos, tris = grid_mesh()
-    blink = np.zeros_like(pos); blink[pos[:, 0] > 0.2, 1] = -0.01
-    jaw = np.zeros_like(pos); jaw[pos[:, 1] < 0, 1] = -0.02
+    blink = np.zeros_like(pos)
+    blink[pos[:, 0] > 0.2, 1] = -0.01
+    jaw = np.zeros_like(pos)
+    jaw[pos[:, 1] < 0, 1] = -0.02
     path = write_gltf(tmp_path / "a.glb", pos, tris, {"eyeBlinkLeft": blink, "jawOpen": jaw})
     fps = write_fps(tmp_path / "fp.json")
     with pytest.warns(FormatWarning, match="ARKit"):
@@ -397,7 +403,8 @@ def _run(args):
 def test_cli_encode_mesh_model(tmp_path):
     pos, tris = grid_mesh()
     tg = targets_for(pos)
-    a = np.zeros_like(pos); a[:5, 2] = 0.01
+    a = np.zeros_like(pos)
+    a[:5, 2] = 0.01
     tg["second_jaw"] = a
     m = tmp_path / "m.json"
     m.write_text(json.dumps({"targets": {"open_jaw": {"fap": 3, "value": 600},
@@ -460,8 +467,10 @@ def test_morph_targets_through_the_deformation_engine(tmp_path):
     from fbacodec.animation import Animation, FapTrack
     pos, tris = grid_mesh()
     tg = targets_for(pos)
-    up = np.zeros_like(pos); up[pos[:, 1] > 0.2, 1] = 0.03
-    down = np.zeros_like(pos); down[pos[:, 1] > 0.2, 1] = -0.01
+    up = np.zeros_like(pos)
+    up[pos[:, 1] > 0.2, 1] = 0.03
+    down = np.zeros_like(pos)
+    down[pos[:, 1] > 0.2, 1] = -0.01
     tg.update({"up": up, "down": down})
     m = tmp_path / "m.json"
     plan = {"open_jaw": (3, 600), "raise_b_midlip": (5, -400), "up": (31, 500), "down": (31, -250)}

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from ...bits import bitsize
-from ...errors import EncodeError, FbaCodecError, FormatWarning, ParseError
+from ...errors import EncodeError, FormatWarning, ParseError
 from ...scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 from ...tables import fap_by_name, faps
 from ..synthetic import FEATURE_POINTS
@@ -181,7 +181,7 @@ def resolve_mapping(mapping, target_names: list[str], amplitude: float | None,
             raise ParseError(f"{where}: \"fap\" is one FAP or a [left, right] pair, with as many "
                              f"values", source=source)
         pairs = []
-        for k, (f, v) in enumerate(zip(fap_list, val_list)):
+        for f, v in zip(fap_list, val_list):
             fap = _fap_number(f, f"{where}.fap", source)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v == 0 or v != v:
                 raise ParseError(f"{where}.value: {v!r} is not a non-zero number", source=source)

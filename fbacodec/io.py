@@ -157,6 +157,9 @@ def read_input(path: str | os.PathLike, forced: str | None = None, default: str 
 # --- content scores --------------------------------------------------------------------------
 
 _FORMAT_KEY = re.compile(rb'"format"\s*:\s*"([^"\\]{0,64})"')
+#: a "format" key first in the object, as fbacodec writes it: read without parsing the whole
+#: input (a 44 MB frames JSON need not be loaded twice)
+_LEADING_FORMAT = re.compile(rb'(?:\xef\xbb\xbf)?\s*\{\s*"format"\s*:\s*"([^"\\]{0,64})"\s*[,}]')
 
 
 def _looks_like_json(data: bytes) -> bool:
@@ -167,6 +170,9 @@ def _json_format_key(data: bytes) -> str | None:
     """The top-level ``"format"`` value of JSON ``data``; for invalid JSON, the first
     ``"format": "..."`` in its first 4 KB (so that the format's own reader reports the error
     with its line and column)."""
+    m = _LEADING_FORMAT.match(data)
+    if m:
+        return m.group(1).decode("utf-8", "replace")
     try:
         doc = json.loads(data.decode("utf-8-sig"))
     except UnicodeDecodeError:

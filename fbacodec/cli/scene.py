@@ -78,7 +78,14 @@ def stats(inp: Input, *, as_json: bool, plot_path: str | None) -> None:
     if plot_path is not None:
         raise click.UsageError("--plot draws the bits per frame of an FBA stream; it does not "
                                "apply to a scene yet")
-    st = scene_files.stats_of_bytes(inp.data, inp.kind, inp.name, inp.path)
+    if inp.kind in MESH_KINDS + ("default",):
+        # a model input: the stats of the .bifs that 'encode' would write (default options)
+        scene = inp.format.load(inp)
+        (_, data), = scene_files.scene_output_files(scene.stream, scene.config, "model.bifs",
+                                                    kind="bifs", use_names=True)
+        st = scene_files.stats_of_bytes(data, "bifs", inp.name)
+    else:
+        st = scene_files.stats_of_bytes(inp.data, inp.kind, inp.name, inp.path)
     if as_json:
         echo_json(st)
     else:

@@ -532,3 +532,12 @@ def test_texture_coordinates_quantised_within_the_bound(tmp_path):
                    .fields["point"])
     want = np.stack([uv[:, 0], 1.0 - uv[:, 1]], 1)           # glTF v down -> VRML t up
     assert np.linalg.norm(got - want, axis=1).max() <= E
+
+
+def test_cli_stats_of_a_model_input(tmp_path):
+    r = _run(["stats", "default-body", "--json"])
+    assert r.exit_code == 0, r.output
+    st = json.loads(r.stdout)
+    from fbacodec.models.defaults import _shipped
+    assert st["bytes"] == len(_shipped("default-body"))        # what 'encode' writes
+    assert st["node_counts"]["QuantizationParameter"] == 29    # one per skin segment

@@ -101,21 +101,21 @@ FAP_DIRECTION = {
 #   of the upper/lower eyelid of that eye; "brow": above the upper eyelid; "any": no restriction
 _REGION = {
     3: ("FACE", 0.070, "jaw"), 14: ("FACE", 0.070, "jaw"), 15: ("FACE", 0.070, "jaw"),
-    4: ("FACE", 0.013, "up"), 8: ("FACE", 0.011, "up"), 9: ("FACE", 0.011, "up"),
-    17: ("FACE", 0.016, "up"), 51: ("FACE", 0.013, "up"), 55: ("FACE", 0.011, "up"),
+    4: ("FACE", 0.0105, "up"), 8: ("FACE", 0.0105, "up"), 9: ("FACE", 0.0105, "up"),
+    17: ("FACE", 0.016, "up"), 51: ("FACE", 0.011, "up"), 55: ("FACE", 0.011, "up"),
     56: ("FACE", 0.011, "up"),
-    5: ("FACE", 0.013, "low"), 10: ("FACE", 0.011, "low"), 11: ("FACE", 0.011, "low"),
-    16: ("FACE", 0.016, "low"), 52: ("FACE", 0.013, "low"), 57: ("FACE", 0.011, "low"),
+    5: ("FACE", 0.0105, "low"), 10: ("FACE", 0.0105, "low"), 11: ("FACE", 0.0105, "low"),
+    16: ("FACE", 0.016, "low"), 52: ("FACE", 0.011, "low"), 57: ("FACE", 0.011, "low"),
     58: ("FACE", 0.011, "low"), 18: ("FACE", 0.016, "low"),
     6: ("FACE", 0.016, "any"), 7: ("FACE", 0.016, "any"), 12: ("FACE", 0.016, "any"),
     13: ("FACE", 0.016, "any"), 53: ("FACE", 0.018, "any"), 54: ("FACE", 0.018, "any"),
     59: ("FACE", 0.018, "any"), 60: ("FACE", 0.018, "any"),
-    19: ("FACE", 0.012, "lid_up"), 20: ("FACE", 0.012, "lid_up"),
-    21: ("FACE", 0.009, "lid_low"), 22: ("FACE", 0.009, "lid_low"),
+    19: ("FACE", 0.010, "lid_up"), 20: ("FACE", 0.010, "lid_up"),
+    21: ("FACE", 0.007, "lid_low"), 22: ("FACE", 0.007, "lid_low"),
     29: ("LEYEBALL", 0.0, "pupil"), 30: ("REYEBALL", 0.0, "pupil"),
-    31: ("FACE", 0.016, "brow"), 32: ("FACE", 0.016, "brow"), 33: ("FACE", 0.018, "brow"),
+    31: ("FACE", 0.012, "brow"), 32: ("FACE", 0.012, "brow"), 33: ("FACE", 0.018, "brow"),
     34: ("FACE", 0.018, "brow"), 35: ("FACE", 0.016, "brow"), 36: ("FACE", 0.016, "brow"),
-    37: ("FACE", 0.016, "brow"), 38: ("FACE", 0.016, "brow"),
+    37: ("FACE", 0.012, "brow_side"), 38: ("FACE", 0.012, "brow_side"),
     39: ("FACE", 0.028, "cheek"), 40: ("FACE", 0.028, "cheek"), 41: ("FACE", 0.022, "cheek"),
     42: ("FACE", 0.022, "cheek"),
     43: ("TONGUE", 0.030, "any"), 44: ("TONGUE", 0.030, "any"), 45: ("TONGUE", 0.035, "any"),
@@ -125,6 +125,12 @@ _REGION = {
     65: ("FACE", 0.030, "ear"), 66: ("FACE", 0.030, "ear"), 67: ("FACE", 0.030, "ear"),
     68: ("FACE", 0.030, "ear"),
 }
+
+# FAPs that move neighbouring points of one contour the same way: where their regions overlap
+# the weights are scaled to sum to at most 1, so that driving them together (a brow raised at
+# its three points) moves the skin as one piece instead of doubling between the points.  Their
+# radii keep each region off the other points, so every point still moves by exactly F x FAPU.
+_PARTITIONS = ((31, 32, 33, 34, 35, 36), (4, 8, 9), (5, 10, 11), (51, 55, 56), (52, 57, 58))
 
 # FaceDefTransforms: FAP -> (Transform, fieldId 1 rotation / 3 translation, axis or direction)
 _TRANSFORMS = {
@@ -325,8 +331,7 @@ def _head_grid():
         pts[..., 2] = np.where(on_ball, np.maximum(pts[..., 2], zb + lid), pts[..., 2])
         pts[..., 2] = np.where(opening, zb - 0.0045, pts[..., 2])
     nr, nc = len(theta), len(phi)
-    verts = [np.array([0.0, HEAD_B, 0.0])] + list(pts.reshape(-1, 3)) + [np.array([0.0, -HEAD_B, 0.0])]
-    verts = np.array(verts)
+    verts = np.concatenate([[[0.0, HEAD_B, 0.0]], pts.reshape(-1, 3), [[0.0, -HEAD_B, 0.0]]])
     top, bottom = 0, nr * nc + 1
 
     def vid(i, j):
@@ -427,7 +432,8 @@ def _ellipsoid(centre, axes, n_rows=8, n_cols=14):
     for i in range(n_rows - 1):
         for j in range(n_cols):
             j1 = (j + 1) % n_cols
-            a, b, c, d = 1 + i * n_cols + j, 1 + (i + 1) * n_cols + j, 1 + (i + 1) * n_cols + j1, 1 + i * n_cols + j1
+            a, b = 1 + i * n_cols + j, 1 + (i + 1) * n_cols + j
+            c, d = 1 + (i + 1) * n_cols + j1, 1 + i * n_cols + j1
             tris += [(a, b, c), (a, c, d)]
     u = np.array(pts)
     tris = np.array(tris, dtype=np.int64)
@@ -444,14 +450,15 @@ def _teeth_arch(y_edge: float, height: float, z_front: float, n: int = 17):
     rad = 0.026
     cz = z_front - rad
     outer = np.stack([rad * np.sin(ang), np.zeros(n), cz + rad * np.cos(ang)], 1)
-    inner = np.stack([(rad - 0.004) * np.sin(ang), np.zeros(n), cz + (rad - 0.004) * np.cos(ang)], 1)
+    r_in = rad - 0.004
+    inner = np.stack([r_in * np.sin(ang), np.zeros(n), cz + r_in * np.cos(ang)], 1)
     rings = []
     for ring_y in (y_edge, y_edge + height):
         for arc in (outer, inner):
             r = arc.copy()
             r[:, 1] = ring_y
             rings.append(r)
-    pts = np.concatenate(rings)                      # 0: outer-edge 1: inner-edge 2: outer-gum 3: inner-gum
+    pts = np.concatenate(rings)          # rings: outer edge, inner edge, outer gum, inner gum
     o_e, i_e, o_g, i_g = (np.arange(n) + k * n for k in range(4))
     tris = []
     for a_, b_ in ((o_e, o_g), (o_g, i_g), (i_g, i_e), (i_e, o_e)):
@@ -518,7 +525,8 @@ def _face_colours(v: np.ndarray) -> np.ndarray:
     lip *= (z > 0.05)
     # brows: an arch over each eye
     arch = BROW_Y + 0.0015 - 900.0 * (ax - 0.030) ** 2
-    brow = _smoothstep(0.0042, 0.0022, np.abs(y - arch)) * _smoothstep(0.010, 0.013, ax)
+    thick = 0.0040 - 0.0016 * _smoothstep(0.02, 0.05, ax)          # thinner towards the ends
+    brow = _smoothstep(thick + 0.0018, thick, np.abs(y - arch)) * _smoothstep(0.009, 0.013, ax)
     brow *= y > EYE_Y + IRIS_R + 0.004
     brow *= _smoothstep(0.052, 0.046, ax) * (z > 0.04)
     # hair: above the hairline in front, lower at the back
@@ -556,7 +564,8 @@ def _stream(root: Node, ids: _Ids) -> BifsStream:
     return BifsStream(cfg, [AccessUnit(0, [SceneReplace(root, use_names=True)])])
 
 
-def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = True) -> Node:
+def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = True,
+               info: dict | None = None) -> Node:
     verts, tris, side_mouth, eye_centres, lower_copy, _ = _head_grid()
     # --- the inner parts ---
     eye_pts, eye_tris, eye_kind, _ = _eyeball()
@@ -626,8 +635,9 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         row = lambda yy: np.abs(verts[:, 1] - yy) < _ROW_TOL
         on_face(up_n, ex, EYE_Y + IRIS_R, front & row(EYE_Y + IRIS_R))
         on_face(low_n, ex, EYE_Y - IRIS_R, front & row(EYE_Y - IRIS_R))
-        on_face(outer, ex + s * EYE_HW, EYE_Y, front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW))
-        on_face(inner, ex - s * EYE_HW, EYE_Y, front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW))
+        beside = front & row(EYE_Y) & (np.abs(verts[:, 0] - ex) >= EYE_HW)
+        on_face(outer, ex + s * EYE_HW, EYE_Y, beside)
+        on_face(inner, ex - s * EYE_HW, EYE_Y, beside)
         on_face(low_o, ex, EYE_Y - IRIS_R - 0.0045)
         on_face(up_o, ex, EYE_Y + IRIS_R + 0.0050)
         fp_index[pup] = ("LEYEBALL" if s > 0 else "REYEBALL", 0)
@@ -652,9 +662,9 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
                 front & (np.abs(verts[:, 1] - MOUTH_Y) < _ROW_TOL)
                 & (verts[:, 0] * s > abs(verts[fp_index["2.4" if s > 0 else "2.5"][1], 0]) + 1e-6))
     ear_x = HEAD_A + 0.010
-    for name, s, p in (("10.1", 1, (0.020, -0.012)), ("10.3", 1, (-0.004, -0.030)),
-                       ("10.5", 1, (-0.030, -0.012)), ("10.7", 1, (-0.024, -0.002)),
-                       ("10.9", 1, (0.010, -0.002))):
+    for name, p in (("10.1", (0.020, -0.012)), ("10.3", (-0.004, -0.030)),
+                    ("10.5", (-0.030, -0.012)), ("10.7", (-0.024, -0.002)),
+                    ("10.9", (0.010, -0.002))):
         on_face3(name, (ear_x, p[0], p[1]), 1)
         right = {"10.1": "10.2", "10.3": "10.4", "10.5": "10.6", "10.7": "10.8",
                  "10.9": "10.10"}[name]
@@ -683,6 +693,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
             shape, k = fp_index[name]
             fp[name] = shape_world[shape][k]
     fapu = _fapu(fp)
+    if info is not None:
+        info.update(fp_index=dict(fp_index), fp=dict(fp), face_vertices=verts, face_triangles=tris)
 
     # --- scene nodes ---
     fap_node = ids.node("FAP", "FAP")
@@ -699,7 +711,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         return s
 
     face_shape = shape("FACE", verts, tris, _SKIN,
-                       color=Node("Color", {"color": _vec_list(_snap_colour(_face_colours(verts)))}),
+                       color=Node("Color", {"color": _vec_list(
+                           _snap_colour(_face_colours(verts)))}),
                        creaseAngle=1.0)
     upper_teeth = shape("UPPER_TEETH", up_teeth, up_teeth_tris, (0.941, 0.929, 0.878),
                         creaseAngle=0.5)
@@ -729,7 +742,8 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
 
     # --- low-level tables ---
     rows = {r.fap: r for r in faps()}
-    low_level: dict[int, dict] = {}          # fap -> {"mesh": {shape: (idx, Dpos, Dneg)}, "tr": ...}
+    # fap -> {"mesh": {shape: (idx, Dpos, Dneg)}, "tr": transform entry or None}
+    low_level: dict[int, dict] = {}
     for k in range(3, 69):
         entry: dict = {"mesh": {}, "tr": None}
         if k in _REGION:
@@ -737,6 +751,13 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
             pts = shape_pts[sname]
             fp_shape, fp_k = fp_index.get(FAP_FEATURE_POINT[k], (sname, 0))
             centre = pts[fp_k]
+            group = next((g for g in _PARTITIONS if k in g), None)
+            if group is not None:
+                # reach the nearest other point of the contour (and no further): the weights
+                # then share the skin between neighbouring points with no gap
+                radius = min(float(_region_distance(sel, 1.0, fp[FAP_FEATURE_POINT[o]],
+                                                    centre)[0])
+                             for o in group if o != k) * 0.999
             idx, dpos = _region_displacements(k, sname, sel, radius, pts, centre, side_mouth,
                                               fp[FAP_FEATURE_POINT[k]])
             dneg = -dpos
@@ -744,6 +765,17 @@ def _face_node(ids: _Ids, *, max_error: float | None = None, quantised: bool = T
         if k in _TRANSFORMS:
             entry["tr"] = _TRANSFORMS[k]
         low_level[k] = entry
+    for group in _PARTITIONS:
+        sname = _REGION[group[0]][0]
+        total = np.zeros(len(shape_pts[sname]))
+        for k in group:
+            idx, dpos, _ = low_level[k]["mesh"][sname]
+            total[idx] += np.linalg.norm(dpos, axis=1)
+        scale = 1.0 / np.maximum(total, 1.0)
+        for k in group:
+            idx, dpos, _ = low_level[k]["mesh"][sname]
+            dpos = dpos * scale[idx, None]
+            low_level[k]["mesh"][sname] = (idx, dpos, -dpos)
 
     tables = []
     for k in range(3, 69):
@@ -802,12 +834,33 @@ def _region_displacements(k, sname, sel, radius, pts, centre, side_mouth, fp_pos
         d = np.zeros((len(idx), 3))
         d[:, 1] = np.abs(pts[idx, 0])          # per unit of AU: the side rises by |x| x angle
         return idx, d
-    dist = np.linalg.norm(pts - centre, axis=1)
+    dist = _region_distance(sel, radius, pts, centre)
     if sel == "jaw":
         w = _raised_cosine(dist, radius) * _smoothstep(MOUTH_Y - 0.003, MOUTH_Y - 0.024, pts[:, 1])
         w = w * (side_mouth <= 0)
     else:
         w = _raised_cosine(dist, radius)
+    return _select(k, sname, sel, w, pts, side_mouth, fp_pos, direction)
+
+
+def _region_distance(sel, radius, pts, centre) -> np.ndarray:
+    """The distance a region's falloff is a function of (anisotropic for lids and brows)."""
+    pts = np.atleast_2d(pts)
+    dist = np.linalg.norm(pts - centre, axis=1)
+    if sel in ("lid_up", "lid_low"):
+        # the lid is a wide band: distance scaled down along x, so the whole margin follows
+        dist = np.sqrt(((pts[:, 0] - centre[0]) / (EYE_HW * 1.25 / radius)) ** 2
+                       + (pts[:, 1] - centre[1]) ** 2 + (pts[:, 2] - centre[2]) ** 2)
+    if sel in ("brow", "brow_side"):
+        # the forehead rises with the brow (frontalis): the region reaches further up
+        dy = pts[:, 1] - centre[1]
+        dist = np.sqrt((pts[:, 0] - centre[0]) ** 2 + (np.where(dy > 0, 0.4, 1.0) * dy) ** 2
+                       + (pts[:, 2] - centre[2]) ** 2)
+    return dist
+
+
+def _select(k, sname, sel, w, pts, side_mouth, fp_pos, direction):
+    if sel != "jaw":
         x_side = np.sign(fp_pos[0])
         if sel == "up":
             w = w * (side_mouth == 1)
@@ -817,9 +870,10 @@ def _region_displacements(k, sname, sel, radius, pts, centre, side_mouth, fp_pos
             w = w * (pts[:, 1] > EYE_Y + _ROW_TOL) * (pts[:, 0] * x_side > 0)
         elif sel == "lid_low":
             w = w * (pts[:, 1] < EYE_Y - _ROW_TOL) * (pts[:, 0] * x_side > 0)
-        elif sel == "brow":
-            w = w * _smoothstep(EYE_Y + IRIS_R + 0.002, EYE_Y + IRIS_R + 0.007, pts[:, 1])
-            w = w * (pts[:, 0] * x_side > 0)
+        elif sel in ("brow", "brow_side"):
+            w = w * _smoothstep(EYE_Y + IRIS_R + 0.002, BROW_Y - 0.005, pts[:, 1])
+            if sel == "brow_side":                  # squeezing: towards the midline, one side
+                w = w * (pts[:, 0] * x_side > 0)
         elif sel == "cheek":
             w = w * _smoothstep(EYE_Y - IRIS_R - 0.001, EYE_Y - IRIS_R - 0.006, pts[:, 1])
             w = w * (pts[:, 0] * x_side > 0)
@@ -868,6 +922,25 @@ def _high_level_table(fap_id, select, pattern, low_level, rows, fapu, shapes, sh
 # ============================================================================================
 # loading and writing
 
+def default_face_points() -> dict:
+    """The default face's feature points for model import (``default-face-points.json``): the
+    FACE mesh's vertex count and a digest of its triangles (to recognise the default topology
+    in an imported mesh) and, per feature point, its coordinates and its FACE vertex index
+    (None for points on other meshes or on none)."""
+    import hashlib
+    info: dict = {}
+    _face_node(_Ids(), info=info)
+    tris = np.ascontiguousarray(info["face_triangles"], dtype="<i8")
+    return {"format": "fbacodec-feature-points",
+            "about": "feature points of fbacodec's default face (scripts/make_default_models.py)",
+            "vertex_count": int(len(info["face_vertices"])),
+            "triangles_sha256": hashlib.sha256(tris.tobytes()).hexdigest(),
+            "points": {n: ({"vertex": int(info["fp_index"][n][1])}
+                           if info["fp_index"].get(n, ("", 0))[0] == "FACE" else {})
+                       | {"xyz": [float(v) for v in _f32(info["fp"][n])]}
+                       for n in FEATURE_POINTS}}
+
+
 def build_model(name: str) -> BifsStream:
     """Build a default model from scratch (what the shipped files hold)."""
     if name == "default-face":
@@ -881,9 +954,14 @@ def build_model(name: str) -> BifsStream:
 
 def model_bytes(stream: BifsStream) -> bytes:
     """The ``.bifs`` file of a model (encoded with its own useNames choice)."""
+    import warnings
     from ..containers.bifsfile import write_bifs_file
+    from ..errors import FormatWarning
     from ..scene.files import encode_scene
-    return write_bifs_file(*encode_scene(stream, stream.config))
+    with warnings.catch_warnings():
+        # the SceneReplace carries useNames itself: the names are transmitted
+        warnings.simplefilter("ignore", FormatWarning)
+        return write_bifs_file(encode_scene(stream, stream.config))
 
 
 # ============================================================================================
@@ -933,7 +1011,8 @@ _SHOES = (0.149, 0.110, 0.086)
 
 # (joint, segment name, a, b, radius at a, at b, cross-section scale (x, z), colour)
 _SEGMENTS: tuple = (
-    ("sacroiliac", "pelvis", (0, 0.85, 0.0), (0, 1.03, -0.01), 0.150, 0.140, (1.0, 0.72), _TROUSERS),
+    ("sacroiliac", "pelvis", (0, 0.85, 0.0), (0, 1.03, -0.01), 0.150, 0.140, (1.0, 0.72),
+     _TROUSERS),
     ("vl5", "l5", (0, 1.00, -0.005), (0, 1.17, -0.010), 0.138, 0.140, (1.0, 0.70), _SHIRT),
     ("vl1", "l1", (0, 1.12, -0.010), (0, 1.28, -0.005), 0.140, 0.150, (1.0, 0.72), _SHIRT),
     ("vt6", "t6", (0, 1.24, -0.005), (0, 1.38, -0.010), 0.152, 0.165, (1.0, 0.72), _SHIRT),
@@ -1041,7 +1120,8 @@ def _seams():
                     [(0,), (-40000,), (-80000,), (-120000,), (-160000,), (30000,)]))
         out.append((f"{side}_thigh", f"{side}_knee", [f"{side}_knee_flexion"],
                     [(0,), (40000,), (80000,), (120000,), (160000,), (-20000,)]))
-        out.append(("t1", f"{side}_shoulder", [f"{side}_shoulder_flexion", f"{side}_shoulder_abduct"],
+        out.append(("t1", f"{side}_shoulder",
+                    [f"{side}_shoulder_flexion", f"{side}_shoulder_abduct"],
                     [(f, s * a) for f in (0, -80000, -160000) for a in (0, 80000, 160000)]))
     return out
 
@@ -1152,5 +1232,5 @@ def default_model(name: str = "default") -> tuple[BifsStream, BifsConfig]:
         raise UnknownModelError(f"unknown default model {name!r} (known: "
                                 f"{', '.join(MODEL_NAMES)})")
     from ..scene.files import parse_scene
-    stream, cfg, _ = parse_scene(_shipped(name), "bifs", f"<{name}>")
-    return stream, cfg
+    scene = parse_scene(_shipped(name), "bifs", f"<{name}>")
+    return scene.stream, scene.config

@@ -108,10 +108,12 @@ def demo_animation(seconds: float = 4.0, fps: float = 25) -> Animation:
     wave = np.sin(2.0 * np.pi * 2.0 * t) * _hold(s, (1.0, 1.3), (2.7, 3.0))
     sway = np.sin(2.0 * np.pi * s / _STORY_SECONDS)
     body_curves = {
-        "r_shoulder_flexion": 25000.0 * arm,
-        "r_shoulder_abduct": 140000.0 * arm,                         # about 80 degrees
+        # signs of models.md §3.3 (Greta's): forward flexion, right abduction and a normal
+        # elbow bend are negative
+        "r_shoulder_flexion": -25000.0 * arm,
+        "r_shoulder_abduct": -140000.0 * arm,                        # about 80 degrees, outward
         "r_shoulder_twisting": -20000.0 * arm,
-        "r_elbow_flexion": 80000.0 * arm + 30000.0 * wave * arm,     # the wave, from the elbow
+        "r_elbow_flexion": -(80000.0 * arm + 30000.0 * wave * arm),  # the wave, from the elbow
         "r_wrist_flexion": 12000.0 * wave,
         "vl3_roll": 2500.0 * sway,
         "vt6_roll": 1500.0 * sway,

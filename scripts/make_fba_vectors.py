@@ -34,6 +34,20 @@ from fbacodec.formats.framesjson import write_frames_json  # noqa: E402
 OUT = ROOT / "testvectors" / "fba"
 
 
+def _as_first_written(demo: Animation) -> Animation:
+    """The demo animation as it was when these vectors were written: its right arm then had the
+    opposite signs of shoulder flexion, abduction and elbow flexion (corrected in fbacodec.demo
+    to models.md §3.3).  Vectors are never rewritten, so their sources keep the old signs."""
+    from fbacodec.tables import bap_by_name
+    body = demo.body
+    values = body.values.copy()
+    for name in ("r_shoulder_flexion", "r_shoulder_abduct", "r_elbow_flexion"):
+        col = bap_by_name()[name].bap - 1
+        values[:, col] = -values[:, col]
+    return Animation(face=demo.face, body=dataclasses.replace(body, values=values),
+                     info=demo.info)
+
+
 def _skip_source() -> Animation:
     """Demo face, 2 s, with held stretches (identical frames) and gaps in the frame numbers."""
     face = demo_animation(2.0, 25).face
@@ -69,7 +83,7 @@ def _visemes_source() -> Animation:
 
 def _mask_change_source() -> Animation:
     """Body whose mask changes twice (new intra planes) and a wrap from -pi to +pi (forced intra)."""
-    demo = demo_animation(2.0, 25).body
+    demo = _as_first_written(demo_animation(2.0, 25)).body
     b = BapTrack(demo.frame_rate, demo.frame_numbers, demo.mask.copy(), demo.values.copy(),
                  "maskchange")
     b.mask[20:35, 0] = True
@@ -95,7 +109,7 @@ DESCRIPTIONS = {
 
 
 def vectors():
-    demo = demo_animation(2.0, 25)
+    demo = _as_first_written(demo_animation(2.0, 25))
     face = Animation(face=demo.face)
     body = Animation(body=demo.body)
     return [

@@ -64,7 +64,7 @@ def test_values_plausible():
     assert f.values[:, fcol("raise_l_cornerlip")].max() > 100          # the smile
     # body: rotations within +-pi (1e-5 rad), arm raised well up, gentle sway
     assert np.abs(b.values).max() < 314159
-    assert b.values[:, bcol("r_shoulder_abduct")].max() > 100000
+    assert b.values[:, bcol("r_shoulder_abduct")].min() < -100000     # outward: negative (models.md §3.3)
     elbow = b.values[:, bcol("r_elbow_flexion")]
     assert np.sum(np.diff(np.sign(np.diff(elbow))) != 0) >= 4         # waves back and forth
     assert np.abs(b.values[:, bcol("HumanoidRoot_rt_body_turn")]).max() <= 10000

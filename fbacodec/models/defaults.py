@@ -954,14 +954,9 @@ def build_model(name: str) -> BifsStream:
 
 def model_bytes(stream: BifsStream) -> bytes:
     """The ``.bifs`` file of a model (encoded with its own useNames choice)."""
-    import warnings
     from ..containers.bifsfile import write_bifs_file
-    from ..errors import FormatWarning
     from ..scene.files import encode_scene
-    with warnings.catch_warnings():
-        # the SceneReplace carries useNames itself: the names are transmitted
-        warnings.simplefilter("ignore", FormatWarning)
-        return write_bifs_file(encode_scene(stream, stream.config))
+    return write_bifs_file(encode_scene(stream, stream.config))
 
 
 # ============================================================================================

@@ -217,6 +217,8 @@ def _has_def_names(stream: BifsStream) -> bool:
 
     for au in stream.access_units:
         for c in au.commands:
+            if getattr(c, "use_names", False):      # this SceneReplace transmits its names
+                continue
             if any(named(x) for x in vars(c).values()):
                 return True
     return False

@@ -22,6 +22,7 @@ from harness import ENTRY_POINTS, check, mutations  # noqa: E402
 MUTANTS = 10_000
 SEEDS_PER_ENTRY = 4                  # the smallest seeds: short inputs keep the run bounded
 MAX_SEED_BYTES = 320                 # binary seeds are cut (a prefix is a valid truncated stream)
+MAX_LINES_BYTES = 2500               # .fap / .bap seeds: their first lines
 
 
 def _small_seeds(name: str) -> list[bytes]:
@@ -29,8 +30,10 @@ def _small_seeds(name: str) -> list[bytes]:
     repo = sorted((p.read_bytes() for p in ep.seeds()), key=len)
     shared = sorted((p.read_bytes() for p in ep.shared()), key=len)
     pick = repo[:SEEDS_PER_ENTRY] + shared[:SEEDS_PER_ENTRY]
-    if not ep.text:                  # text is kept whole: a cut JSON is only a syntax error
+    if not ep.text:                  # JSON and BT are kept whole: cut, they are syntax errors
         pick = [d[:MAX_SEED_BYTES] for d in pick]
+    elif name in ("fap", "bap"):     # line-based: a prefix of whole lines is still a file
+        pick = [d[:d.rfind(b"\n", 0, MAX_LINES_BYTES) + 1] or d[:MAX_LINES_BYTES] for d in pick]
     return [d for d in pick if d]
 
 

@@ -124,19 +124,72 @@ def _num(text: str) -> float:
     return float(t)
 
 
+def _split_elements(body: str) -> list[str]:
+    """The elements of a BT list body: ``1 1, 1 -1`` -> ["1 1", "1 -1"]; strings keep quotes."""
+    out, cur, in_str, esc = [], [], False, False
+    for ch in body:
+        if in_str:
+            cur.append(ch)
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+            cur.append(ch)
+        elif ch == ",":
+            out.append("".join(cur).strip())
+            cur = []
+        else:
+            cur.append(ch)
+    tail = "".join(cur).strip()
+    if tail:
+        out.append(tail)
+    return [e for e in out if e]
+
+
+def _unquote(t: str) -> str:
+    t = t.strip()
+    if t.endswith("(null)"):                     # GPAC's unset string: '"" (null)'
+        t = t[:-len("(null)")].strip()
+    if len(t) >= 2 and t[0] == '"' and t[-1] == '"':
+        return t[1:-1].replace('\\"', '"').replace("\\\\", "\\")
+    return t
+
+
 def parse_default(ftype: str, text: str) -> Any:
-    """The default value of a field from the table's ``default_text``, as a scene value."""
+    """The default value of a field from the table's ``default_text``, as a scene value.
+
+    MF defaults are BT lists (``[1 1, 1 -1]``, ``["WALK", "ANY"]``, ``[] (empty)``); GPAC's
+    unset values are ``"" (null)`` (strings, SFURL), ``0 0 0`` (SFImage: 0 x 0, 1 component)
+    and ``[] (empty)`` (SFCommandBuffer: no commands, MFScript/MFAttrRef/MFURL: no element).
+    """
     t = text.strip()
     if ftype.startswith("MF"):
-        return []
+        if ftype == "MFNode":
+            return []
+        body = t.split("]")[0].lstrip("[") if t.startswith("[") else t
+        st = "SF" + ftype[2:]
+        return [parse_default(st, e) for e in _split_elements(body)]
     if ftype == "SFNode":
         return None
     if ftype == "SFBool":
         return t == "TRUE"
-    if ftype == "SFString" or ftype == "SFURL":
-        return ""
+    if ftype in ("SFString", "SFURL", "SFScript"):
+        return _unquote(t)
+    if ftype == "SFCommandBuffer":
+        return []                               # "[] (empty)": an empty command list
+    if ftype == "SFImage":
+        w, h, nc = (int(x) for x in t.split()[:3])
+        # GPAC's unset image is "0 0 0"; the scene model stores numComponents >= 1
+        from ..scene.model import SFImage
+        return SFImage(w, h, max(1, nc), b"")
     if ftype == "SFInt32":
         return int(t)
+    if ftype == "SFAttrRef":
+        return None
     parts = [_num(p) for p in t.replace(",", " ").split()]
     n = NCOMP.get(ftype, 1)
     if ftype in ("SFFloat", "SFTime"):

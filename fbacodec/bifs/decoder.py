@@ -55,6 +55,7 @@ class BifsDecoder:
         s = self.s
         s._begin_au()
         au = AccessUnit(time=time)
+        self._pending_buffers = []
         try:
             while True:
                 s._push("commands", "(command frame)", r.pos)
@@ -63,11 +64,46 @@ class BifsDecoder:
                 s._pop(r.pos)
                 if not more:
                     break
+            self._flush_command_buffers(time)
         except RecursionError:
             raise r.error("nesting too deep for the Python stack") from None
         payload = min(r.pos, 8 * len(data))
         s._end_au(8 * len(data), payload)
         return au
+
+    # -- SFCommandBuffer (Conditional.buffer, InputSensor.buffer), docs/bifs-nodes.md ------------
+    def _command_buffer(self, r: BitReader, node: Node, f: FieldDef) -> list:
+        """nbBits u(5), length u(nbBits), length bytes holding a command frame.  The bytes are
+        decoded when the access unit is complete (GPAC's memory decoder does the same), so a
+        buffer may name nodes and routes DEF'd after it in the AU ("non-linear parsing")."""
+        pos = r.pos
+        nb = r.read(5, "SFCommandBuffer length bits")
+        n = r.read(nb, "SFCommandBuffer length")
+        if 8 * n > r.remaining():
+            raise r.error(f"SFCommandBuffer of {n} bytes, {r.remaining()} bits left", pos=pos,
+                          expected=f"<= {r.remaining() // 8} bytes", found=n)
+        data = r.read_bytes(n, "SFCommandBuffer")
+        commands: list = []
+        if n:
+            self._pending_buffers.append((commands, data, f"{node.type}.{f.name}"))
+        return commands
+
+    def _flush_command_buffers(self, time: int):
+        s = self.s
+        while self._pending_buffers:
+            commands, data, where = self._pending_buffers.pop(0)
+            r = BitReader(data, what=f"{where} (command buffer in AU @{time})")
+            saved = s.active_qp, s._acc
+            s.active_qp, s._acc = s.global_qp, None
+            nbytes, self._nbytes = self._nbytes, len(data)
+            try:
+                while True:
+                    commands.extend(self._command(r))
+                    if not r.read_bit("moreCommands"):
+                        break
+            finally:
+                s.active_qp, s._acc = saved
+                self._nbytes = nbytes
 
     # GPAC's gf_bs_available() == 0 (§3.6): the last byte has been fetched
     def _gpac_exhausted(self, r: BitReader) -> bool:
@@ -512,6 +548,8 @@ class BifsDecoder:
     def _sf(self, r: BitReader, node: Node, f: FieldDef, sftype: str, depth: int):
         if sftype == "SFNode":
             return self._sfnode(r, f.ndt, depth + 1)
+        if sftype == "SFCommandBuffer":
+            return self._command_buffer(r, node, f)
         s = self.s
         start = r.pos
         qi = s._quant_info(f, sftype)

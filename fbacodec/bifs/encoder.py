@@ -9,6 +9,7 @@ from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NORMAL_HELP,
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
                      _ndt_versions, CodingState)
+from .config import _command_nodes
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
@@ -103,6 +104,12 @@ class BifsEncoder:
         self._last_list_pos = None
         self.pmf_segments = []
         cmds = list(au.commands)
+        self._ahead = {}
+        self._buffer_depth = 0
+        for c in cmds:
+            for n in _command_nodes(c):
+                if n.node_id is not None:
+                    self._ahead.setdefault(n.node_id, n)
         if not cmds:
             raise EncodeError("an access unit needs at least one command")
         i = 0
@@ -148,6 +155,9 @@ class BifsEncoder:
 
     def _node_ref(self, w: BitWriter, nid: int, what: str) -> Node:
         node = self.s.nodes.get(nid)
+        if node is None:
+            # a command buffer may name a node DEF'd later in the AU (docs/bifs-nodes.md)
+            node = self._ahead.get(nid) if self._buffer_depth else None
         if node is None:
             raise EncodeError(f"{what}: node ID {nid} is not defined in the stream so far")
         self._write_id(w, nid, what)
@@ -560,9 +570,37 @@ class BifsEncoder:
         else:
             self._sf(w, node, f, f.sftype, value, depth)
 
+    def _command_buffer(self, w: BitWriter, node: Node, f: FieldDef, commands, depth: int):
+        """SFCommandBuffer: the commands as a command frame of their own (moreCommands bits,
+        zero-padded to a byte), then nbBits u(5) = bitsize(length), length u(nbBits), the
+        bytes.  Coded with the stream's state (node IDs, USE), under the global QP only."""
+        if not isinstance(commands, (list, tuple)):
+            raise EncodeError(f"{node.type}.{f.name}: a command buffer is a list of commands, "
+                              f"not {commands!r}")
+        s = self.s
+        sub = BitWriter()
+        saved = s.active_qp, s._acc, self._last_list_pos
+        s.active_qp, s._acc = s.global_qp, None
+        self._buffer_depth += 1
+        try:
+            for k, cmd in enumerate(commands):
+                self._command(sub, cmd)
+                sub.write(int(k + 1 < len(commands)), 1)
+        finally:
+            self._buffer_depth -= 1
+            s.active_qp, s._acc, self._last_list_pos = saved
+        data = sub.getvalue()
+        nb = bitsize(len(data))
+        w.write(nb, 5)
+        w.write(len(data), nb)
+        w.write_bytes(data)
+
     def _sf(self, w: BitWriter, node: Node, f: FieldDef, sftype: str, value, depth: int):
         if sftype == "SFNode":
             self._sfnode(w, value, f.ndt, depth + 1)
+            return
+        if sftype == "SFCommandBuffer":
+            self._command_buffer(w, node, f, value, depth)
             return
         s = self.s
         start = w.pos

@@ -285,6 +285,10 @@ def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
     return any(m["ndt"] == ndt for m in nt.node_def(node_type).ndt_membership)
 
 
+# object descriptor commands (UPDATE OD, REMOVE ESD, ...): they belong to the OD stream
+_OD_COMMAND_TARGETS = frozenset(("OD", "ESD", "IPMPD", "IPMPDX"))
+
+
 class _Parser:
     def __init__(self, text: str, source: str):
         self.source = source
@@ -297,6 +301,8 @@ class _Parser:
         self.max_route_id = 0
         self.vrml = False
         self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
+        self.warned_od = False                      # OD commands skipped (one warning)
+        self.od_only_block = False
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -401,6 +407,9 @@ class _Parser:
             t = self.peek()
             if t.kind == "num":
                 return ODUrl(self._od_id(t, t.text, what))
+            if t.kind == "word" and t.text[:3].lower() == "od:":
+                # GPAC's unquoted OD reference: url [od:10]
+                return ODUrl(self._od_id(t, t.text[3:], what))
             if t.kind != "str":
                 raise self.expected(f"a URL string or OD ID ({what})")
             self.next()
@@ -411,7 +420,26 @@ class _Parser:
             return self.sf_image(what)
         if ftype == "SFNode":
             return self.sf_node(ndt, what)
+        if ftype == "SFCommandBuffer":
+            return self.command_buffer(what)
         raise self.error(f"field type {ftype} is not supported ({what})")
+
+    def command_buffer(self, what: str) -> list:
+        """SFCommandBuffer (Conditional.buffer, InputSensor.buffer): ``{ commands }``."""
+        self.expect_punct("{", f"opening the command buffer ({what})")
+        cmds: list = []
+        scope, pending = self.scope, self.pending_routes
+        self.pending_routes = []
+        try:
+            while not self.is_punct("}"):
+                if self.peek().kind == "eof":
+                    raise self.expected(f"'}}' closing the command buffer ({what})")
+                self.scope = set()
+                self.command(cmds)
+        finally:
+            self.scope, self.pending_routes = scope, pending
+        self.next()
+        return cmds
 
     def _od_id(self, tok: _Tok, text: str, what: str, consumed: bool = False) -> int:
         if not consumed:
@@ -653,7 +681,9 @@ class _Parser:
             if t.kind == "eof":
                 break
             if t.kind == "word" and t.text in ("AT", "RAP"):
-                aus.append(self.at_block())
+                au = self.at_block()
+                if au.commands or not self.od_only_block:
+                    aus.append(au)
                 continue
             if t.kind == "word" and (t.text == "ROUTE" or (t.text == "DEF" and
                                                             self.is_word("ROUTE", 2))):
@@ -704,6 +734,32 @@ class _Parser:
             stream.config = BifsConfig(node_id_bits=need_bits, route_id_bits=max_rid.bit_length())
         return doc
 
+    def skip_od_command(self, t: _Tok) -> None:
+        """``UPDATE OD [...]``, ``REMOVE ESD [...]``, ...: object descriptor commands belong to
+        the OD stream, not to the BIFS stream; read past them (one warning per document)."""
+        target = self.next()
+        if not self.warned_od:
+            self.warned_od = True
+            warnings.warn(f"{self.source}:{t.line}: {t.text} {target.text} and other object "
+                          f"descriptor commands belong to the OD stream; skipped",
+                          FormatWarning, stacklevel=4)
+        self.skip_balanced()
+
+    def skip_balanced(self) -> None:
+        """Read past one value: a word/number/string, or a bracketed/braced group."""
+        t = self.next()
+        if t.kind != "punct" or t.text not in "[{":
+            return
+        depth = 1
+        while depth:
+            t = self.next()
+            if t.kind == "eof":
+                raise self.expected("a closing bracket", t)
+            if t.kind == "punct" and t.text in "[{":
+                depth += 1
+            elif t.kind == "punct" and t.text in "]}":
+                depth -= 1
+
     def at_block(self) -> AccessUnit:
         rap = False
         if self.is_word("RAP"):
@@ -721,12 +777,17 @@ class _Parser:
             raise self.error("AT ... IN <stream> (several streams) is not supported")
         self.expect_punct("{", "opening the AT block")
         cmds: list = []
+        skipped = False
         while not self.is_punct("}"):
             if self.peek().kind == "eof":
                 raise self.expected("'}' closing the AT block")
             self.scope = set()
+            n = len(cmds)
             self.command(cmds)
+            skipped = skipped or len(cmds) == n
         self.next()
+        # a block of OD commands only makes no BIFS access unit
+        self.od_only_block = skipped and not cmds
         return AccessUnit(time, cmds, rap)
 
     def command(self, cmds: list) -> None:
@@ -787,6 +848,10 @@ class _Parser:
                 vals[pos] = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
             self.next()
             cmds.append(MultipleIndexedReplace(node.node_id, fd.name, vals))
+        elif w in ("UPDATE", "REMOVE") and self.peek().kind == "word" and \
+                self.peek().text in _OD_COMMAND_TARGETS:
+            self.skip_od_command(t)
+            return
         elif w in ("XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE"):
             raise self.error(f"command {w} is not supported", t)
         else:
@@ -1017,6 +1082,8 @@ class _Writer:
         self.route_names: dict[int, str] = {}
         self.name_ids: dict[str, int] = {}        # node names written -> their ID
         self.route_name_ids: dict[str, int] = {}
+        self.types: dict[int, str] = {}           # node ID -> type (commands in buffers)
+        self.collect = lambda node, seen: None
 
     def route_name(self, route_id: int) -> str:
         return self.route_names.get(route_id) or f"R{route_id - 1}"
@@ -1088,6 +1155,11 @@ class _Writer:
             for n in value:
                 self.node_text(n, indent + 1, "")
             self.lines.append(f"{pad}]")
+        elif fd.type == "SFCommandBuffer":
+            self.lines.append(f"{pad}{prefix}{{")
+            for c in value or []:
+                _command_text(self, c, self.types, self.collect, self.lines)
+            self.lines.append(f"{pad}}}")
         elif fd.is_mf:
             self.lines.append(f"{pad}{prefix}{mf_text(fd.sftype, value)}")
         else:
@@ -1256,6 +1328,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
                     if isinstance(x, Node):
                         collect(x, seen)
 
+    w.types, w.collect = types, collect          # for command buffers inside nodes
     aus = stream.access_units
     start = 0
     if (aus and aus[0].time == 0 and aus[0].is_rap and len(aus[0].commands) == 1

@@ -46,7 +46,8 @@ The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` 
 a ``"_type"`` key, lists for ``[...]``); its scene ES_Descriptor's ``BIFSConfig`` /
 ``BIFSv2Config`` becomes ``BtDocument.config``, with MP4Box's overrides applied (bifs.md §1:
 ``nodeIDbits = max(given, bitsize(max node ID), 1)``, ``routeIDbits = bitsize(max route ID)``;
-``pixelMetric`` absent means TRUE, as MP4Box assumes).  Without a BIFSConfig block
+``pixelMetric`` absent means FALSE, as MP4Box does on the GPAC suite; descriptor field names
+are case-insensitive, as in GPAC: ``esdescr``, ``es_id``).  Without a BIFSConfig block
 ``BtDocument.config`` is None and the stream gets ``BifsConfig()`` with the same nodeIDbits and
 routeIDbits rules.  The stream timescale is the SLConfigDescriptor's ``timeStampResolution`` if
 given, else 1000.
@@ -76,6 +77,7 @@ INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
 
 _AUTO_NODE = re.compile(r"N(\d+)\Z")
 _AUTO_ROUTE = re.compile(r"R(\d+)\Z")
+_NO_AUTO = re.compile(r"(?!)(\d)")
 _NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\Z")
 _INT = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|\d+)\Z")
 _DELIMS = set(' \t\r\n\f\v,{}[]"#')
@@ -274,7 +276,10 @@ def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int],
                 take(t.text, nxt, t)
         return out
 
-    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _AUTO_ROUTE, "route")
+    # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); GPAC's dumps name
+    # them R0, R1, ... in that same order
+    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _NO_AUTO, "route")
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -1012,11 +1017,24 @@ def _find_key(obj: Any, key: str) -> Any:
     return None
 
 
+def _ci(d: Any, key: str, default: Any = None) -> Any:
+    """``d[key]`` with GPAC's case-insensitive descriptor field names (``esdescr``, ``es_id``)."""
+    if not isinstance(d, dict):
+        return default
+    if key in d:
+        return d[key]
+    k = key.lower()
+    for name, v in d.items():
+        if isinstance(name, str) and name.lower() == k:
+            return v
+    return default
+
+
 def _scene_es(iod: dict) -> dict | None:
-    for es in iod.get("esDescr", []) or []:
+    for es in _ci(iod, "esDescr", []) or []:
         if isinstance(es, dict):
-            dc = es.get("decConfigDescr")
-            if isinstance(dc, dict) and dc.get("streamType", 3) == 3:
+            dc = _ci(es, "decConfigDescr")
+            if isinstance(dc, dict) and _ci(dc, "streamType", 3) == 3:
                 return es
     return None
 
@@ -1024,15 +1042,15 @@ def _scene_es(iod: dict) -> dict | None:
 def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
                      p: _Parser) -> BifsConfig | None:
     es = _scene_es(iod)
-    dc = es.get("decConfigDescr", {}) if es else {}
-    dsi = dc.get("decSpecificInfo") if isinstance(dc, dict) else None
+    dc = _ci(es, "decConfigDescr", {}) if es else {}
+    dsi = _ci(dc, "decSpecificInfo") if isinstance(dc, dict) else None
     if not isinstance(dsi, dict):
         return None         # e.g. a wrapper whose config comes from a muxInfo file
-    oti = dc.get("objectTypeIndication", 1) if isinstance(dc, dict) else 1
+    oti = _ci(dc, "objectTypeIndication", 1) if isinstance(dc, dict) else 1
     version = 2 if oti == 2 or dsi.get("_type") == "BIFSv2Config" else 1
 
     def get(key: str, default: Any, kind: type) -> Any:
-        v = dsi.get(key, default)
+        v = _ci(dsi, key, default)
         if kind is bool and isinstance(v, int) and not isinstance(v, bool) and v in (0, 1):
             v = bool(v)
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
@@ -1048,7 +1066,8 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
         use_3d_mesh_coding=get("use3DMeshCoding", False, bool),
         use_predictive_mf_field=get("usePredictiveMFField", False, bool),
         is_command_stream=get("isCommandStream", True, bool),
-        pixel_metric=get("pixelMetric", True, bool),
+        # MP4Box's BIFSConfig default is pixelMetric false (suite scenes without the key)
+        pixel_metric=get("pixelMetric", False, bool),
         pixel_width=get("pixelWidth", 0, int),
         pixel_height=get("pixelHeight", 0, int),
     )
@@ -1083,6 +1102,7 @@ class _Writer:
         self.name_ids: dict[str, int] = {}        # node names written -> their ID
         self.route_name_ids: dict[str, int] = {}
         self.types: dict[int, str] = {}           # node ID -> type (commands in buffers)
+        self.route_def_order: list[tuple[str, int]] = []
         self.collect = lambda node, seen: None
 
     def route_name(self, route_id: int) -> str:
@@ -1173,6 +1193,7 @@ class _Writer:
             if own:
                 self.route_names[r.route_id] = own
             d = f"DEF {self.route_name(r.route_id)} "
+            self.route_def_order.append((self.route_name(r.route_id), r.route_id))
         return (f"{pad}{keyword.replace('ROUTE', d + 'ROUTE')} {self.name_of(r.out_node)}."
                 f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
 
@@ -1370,9 +1391,16 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
             taken.add(nxt)
         if expect[n] != i:
             mismatch.append((n, i))
-    if mismatch:
+    # routes are numbered in text order whatever their names (see _assign_ids)
+    route_expect: dict[str, int] = {}
+    for n, i in w.route_def_order:
+        route_expect.setdefault(n, len(route_expect) + 1)
+    route_mismatch = [n for n, i in w.route_def_order if route_expect[n] != i]
+    if mismatch or route_mismatch:
         fixed = {}
-        for n, i in w.def_order:
+        for n, i in w.def_order if mismatch else ():
+            fixed.setdefault(n, i)
+        for n, i in w.route_def_order if route_mismatch else ():
             fixed.setdefault(n, i)
         out.append("# fbacodec:ids " + " ".join(f"{n}={i}" for n, i in fixed.items()))
     out.extend(body)

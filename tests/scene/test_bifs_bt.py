@@ -140,7 +140,8 @@ def test_dec_bt_reads_to_bitstream_ids():
     # without filling defaults the omitted field is found
     d = diff(src.stream, dec.stream, names=False, config=False)
     assert d is not None and "highLevelSelect" in d
-    assert dec.config.node_id_bits == 3 and dec.config.pixel_metric is True  # absent -> MP4Box
+    # absent -> false, as MP4Box: the dump omits pixelMetric because the DSI (18 20) has it 0
+    assert dec.config.node_id_bits == 3 and dec.config.pixel_metric is False
 
 
 def test_fba_face_def_dec_names_and_text_order_ids():

@@ -307,6 +307,7 @@ class _Parser:
         self.vrml = False
         self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
         self.warned_od = False                      # OD commands skipped (one warning)
+        self.deferred_buffers: list = []            # command buffers with forward references
         self.od_only_block = False
 
     # token helpers
@@ -398,6 +399,8 @@ class _Parser:
             return self.float32(what)
         if ftype == "SFTime":
             return self.number(what)
+        if ftype == "SFColor" and self.peek().kind == "word" and self.peek().text[:1] == "$":
+            return self.hex_color(what)
         if ftype in nt.NCOMP:
             n = nt.NCOMP[ftype]
             return tuple(self.float32(f"{what}, {ftype} component {i + 1} of {n}")
@@ -429,8 +432,39 @@ class _Parser:
             return self.command_buffer(what)
         raise self.error(f"field type {ftype} is not supported ({what})")
 
+    def hex_color(self, what: str) -> tuple:
+        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1]."""
+        t = self.next()
+        if not re.fullmatch(r"\$[0-9A-Fa-f]{6}", t.text):
+            raise self.expected(f"a colour $RRGGBB ({what})", t)
+        v = int(t.text[1:], 16)
+        return tuple(to_float32(((v >> sh) & 0xFF) / 255.0) for sh in (16, 8, 0))
+
     def command_buffer(self, what: str) -> list:
-        """SFCommandBuffer (Conditional.buffer, InputSensor.buffer): ``{ commands }``."""
+        """SFCommandBuffer (Conditional.buffer, InputSensor.buffer): ``{ commands }``.  A buffer
+        that names a node DEF'd further on (GPAC's "non-linear parsing") is read again at the
+        end of the text."""
+        start = self.k
+        try:
+            return self._command_buffer_now(what)
+        except ParseError as e:
+            if "is not defined in this text" not in str(e) and "undefined" not in str(e):
+                raise
+        self.k = start
+        self.skip_balanced()
+        cmds: list = []
+        self.deferred_buffers.append((cmds, start, what))
+        return cmds
+
+    def parse_deferred_buffers(self) -> None:
+        end = self.k
+        while self.deferred_buffers:
+            cmds, start, what = self.deferred_buffers.pop(0)
+            self.k = start
+            cmds.extend(self._command_buffer_now(what))
+        self.k = end
+
+    def _command_buffer_now(self, what: str) -> list:
         self.expect_punct("{", f"opening the command buffer ({what})")
         cmds: list = []
         scope, pending = self.scope, self.pending_routes
@@ -704,6 +738,7 @@ class _Parser:
                 raise self.error("the scene node must come before the AT blocks")
             first_root_tok = first_root_tok or t
             roots.append(self.node(None, "the scene"))
+        self.parse_deferred_buffers()
         top_routes = self.pending_routes + top_routes
         self.pending_routes = []
         root = None

@@ -1,0 +1,95 @@
+"""GPAC's own BIFS test suite (../shared/vectors/gpac-suite, issue 9): every scene decoded from
+its NHNT triple and compared with MP4Box's decode, every .bt encoded and compared byte for byte
+with MP4Box's AUs (scripts/gpac_suite_report.py does the work and prints the table)."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import pytest
+
+from paths import ROOT, SHARED
+
+SUITE = SHARED / "vectors" / "gpac-suite"
+pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
+                                reason=f"GPAC suite not found in {SUITE}")
+
+# what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
+MIN_DECODED = 130
+MIN_ENCODED = 129
+
+
+def _report():
+    spec = importlib.util.spec_from_file_location("gpac_suite_report",
+                                                  ROOT / "scripts" / "gpac_suite_report.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def results():
+    rep = _report()
+    res = rep.run_suite(SUITE)
+    print("\n" + rep.table(res))
+    return rep, res
+
+
+def test_every_scene_is_checked(results):
+    rep, res = results
+    names = {e["name"] for e in rep.manifest(SUITE)}
+    assert {r["name"] for r in res} == names and len(names) == 192
+    unchecked_dec = {r["name"] for r in res if r["decode"] == "unchecked"}
+    assert unchecked_dec == {"bifs-3D-positioning-lod", "bifs-keynavigator",
+                             "bifs-misc-cyclic-graph"}
+    assert {r["name"] for r in res if r["encode"] == "unchecked"} == {"bifs-all", "bifs_subs"}
+
+
+def test_no_scene_crashes(results):
+    """Every failure is a typed refusal (FbaCodecError naming what is not supported) or a
+    reported difference, never a traceback."""
+    _, res = results
+    crashes = [(r["name"], side, r[f"{side}_detail"]) for r in res
+               for side in ("decode", "encode") if r[side] == "crash"]
+    assert crashes == []
+
+
+def test_refusals_say_why(results):
+    _, res = results
+    for r in res:
+        for side in ("decode", "encode"):
+            if r[side] == "refused":
+                assert r[f"{side}_detail"].split(":")[0].endswith("Error"), r
+                assert len(r[f"{side}_detail"]) > 20, r
+
+
+def test_decoded_and_encoded_counts(results):
+    rep, res = results
+    s = rep.summary(res)
+    assert s["decode"]["checkable"] == 189 and s["encode"]["checkable"] == 190
+    assert s["decode"]["ok"] >= MIN_DECODED, rep.table(res, verbose=True)
+    assert s["encode"]["ok"] >= MIN_ENCODED, rep.table(res, verbose=True)
+
+
+@pytest.mark.parametrize("name", ["bifs-2D-background-background2D-bind",
+                                  "bifs-misc-non-linear-parsing-conditional"])
+def test_command_buffers_exact_both_ways(results, name):
+    """Conditional buffers: decoded after the AU (the non-linear scene names nodes and routes
+    DEF'd after the Conditional) and encoded to MP4Box's bytes."""
+    _, res = results
+    r = next(r for r in res if r["name"] == name)
+    assert (r["decode"], r["encode"]) == ("ok", "ok"), r
+
+
+def test_command_buffer_contents():
+    from fbacodec.bifs.codec import decode_stream
+    from fbacodec.bifs.config import iter_scene_nodes
+    from fbacodec.containers.nhnt import read_nhnt
+    from fbacodec.scene.model import FieldReplace, RouteDelete
+    st = decode_stream(read_nhnt(SUITE / "bifs-misc-non-linear-parsing-conditional"))
+    conds = [n for n in iter_scene_nodes(st.access_units[0].commands[0].root)
+             if n.type == "Conditional"]
+    second = conds[1].fields["buffer"]
+    assert [type(c) for c in second] == [FieldReplace, RouteDelete, RouteDelete]
+    assert second[0].field == "point" and second[0].value[1] == (-50.0, 100.0)
+    assert [c.route_id for c in second[1:]] == [1, 2]

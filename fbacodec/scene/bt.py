@@ -418,6 +418,9 @@ class _Parser:
             if t.kind == "word" and t.text[:3].lower() == "od:":
                 # GPAC's unquoted OD reference: url [od:10]
                 return ODUrl(self._od_id(t, t.text[3:], what))
+            if t.kind == "str" and re.fullmatch(r"\d+", t.text):
+                # MP4Box codes a quoted all-digit URL as an OD ID (suite: url "5" -> OD 5)
+                return ODUrl(self._od_id(t, t.text, what))
             if t.kind != "str":
                 raise self.expected(f"a URL string or OD ID ({what})")
             self.next()

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
 MIN_DECODED = 130
-MIN_ENCODED = 129
+MIN_ENCODED = 134
 
 
 def _report():

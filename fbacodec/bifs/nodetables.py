@@ -72,7 +72,8 @@ class FieldDef:
 
     @property
     def default(self) -> Any:
-        return parse_default(self.type, self.default_text)
+        v = _cached_default(self.type, self.default_text)
+        return list(v) if isinstance(v, list) else v       # a fresh list: callers may mutate
 
 
 @dataclass(frozen=True)
@@ -197,6 +198,11 @@ def parse_default(ftype: str, text: str) -> Any:
     if len(parts) != n:
         raise ValueError(f"bad default {text!r} for {ftype}")
     return tuple(parts)
+
+
+@lru_cache(maxsize=None)
+def _cached_default(ftype: str, text: str) -> Any:
+    return parse_default(ftype, text)
 
 
 def _quant(q: dict | None) -> Quant | None:

@@ -102,7 +102,8 @@ def encode_stream(stream: BifsStream, *, use_names: bool | None = None, predicti
     samples = []
     for au in stream.access_units:
         if use_names is not None:
-            cmds = [SceneReplace(c.root, c.routes, use_names) if isinstance(c, SceneReplace)
+            cmds = [SceneReplace(c.root, c.routes, use_names, c.protos)
+                    if isinstance(c, SceneReplace)
                     else c for c in au.commands]
             au = AccessUnit(au.time, cmds, au.is_rap)
         samples.append(Sample(int(au.time), enc.encode_au(au), bool(au.is_rap)))

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field as dc_field
 from ..bits import bitsize
 from ..errors import UnsupportedError
 from . import quant as Q
-from .nodetables import FieldDef, node_code, node_in_ndt
+from .nodetables import FIELD_TYPE_CODES, FieldDef, NodeDef, node_code, node_def, node_in_ndt
 from ..scene.model import BifsConfig, Node
 
 __all__ = ["BifsStats", "DEFAULT_MAX_DEPTH", "MAX_ZERO_WIDTH_ELEMENTS"]
@@ -278,3 +278,70 @@ def _check_quant_type(cat: int, sftype: str) -> str | None:
     return None
 
 
+
+
+# --------------------------------------------------------------------------------------------
+# PROTOs (bifs.md §2.6, §3.4 proto mode; docs/bifs-nodes.md)
+
+EVENT_TYPES = ("field", "exposedField", "eventIn", "eventOut")       # 2-bit codes, bifs.md §0
+_FIELD_TYPE_NAMES = {code: name for name, code in FIELD_TYPE_CODES.items()}
+
+
+def field_type_name(code: int) -> str | None:
+    """The field type of a 6-bit proto interface code (bifs.md §0), None if unknown."""
+    return _FIELD_TYPE_NAMES.get(code)
+
+
+@dataclass(frozen=True)
+class ProtoFieldDef(FieldDef):
+    """An interface field of a PROTO as a node field: its default is the declared one."""
+    proto_default: object = None
+
+    @property
+    def default(self):
+        v = self.proto_default
+        if v is None and self.is_mf:
+            return []
+        return list(v) if isinstance(v, list) else v
+
+
+_proto_defs: dict = {}
+
+
+def proto_node_def(proto) -> NodeDef:
+    """A :class:`NodeDef` for instances of ``proto``: its interface fields in declaration (ALL)
+    order; DEF = fields and exposedFields, IN = eventIns and exposedFields, OUT = eventOuts and
+    exposedFields, each numbered in declaration order; node fields take any node
+    (SFWorldNode); no quantisation."""
+    key = id(proto)
+    hit = _proto_defs.get(key)
+    if hit is not None and hit[0] is proto and hit[2] == len(proto.fields):
+        return hit[1]
+    cnt = {"DEF": 0, "IN": 0, "OUT": 0}
+    fields = []
+    for k, pf in enumerate(proto.fields):
+        ev = pf.event
+        d = i = o = None
+        if ev in ("field", "exposedField"):
+            d = cnt["DEF"]
+            cnt["DEF"] += 1
+        if ev in ("eventIn", "exposedField"):
+            i = cnt["IN"]
+            cnt["IN"] += 1
+        if ev in ("eventOut", "exposedField"):
+            o = cnt["OUT"]
+            cnt["OUT"] += 1
+        ndt = "SFWorldNode" if pf.type in ("SFNode", "MFNode") else None
+        fields.append(ProtoFieldDef(pf.name, pf.type, ev, k, d, i, o, None, ndt, "", None,
+                                    pf.default))
+    nd = NodeDef(proto.name, tuple(fields), {**cnt, "DYN": 0, "ALL": len(fields)}, ())
+    _proto_defs[key] = (proto, nd, len(proto.fields))
+    return nd
+
+
+def node_def_of(node: Node) -> NodeDef:
+    """The field table of ``node``: its proto's interface for an instance, else the node
+    tables' entry."""
+    if node.proto is not None:
+        return proto_node_def(node.proto)
+    return node_def(node.type)

@@ -125,6 +125,19 @@ def iter_scene_nodes(node: Node | None, out: list | None = None, seen: set | Non
                 stack.append(v)
             elif isinstance(v, (list, tuple)):
                 stack.extend(x for x in reversed(v) if isinstance(x, Node))
+                for x in v:                     # a command buffer: the nodes of its commands
+                    if not isinstance(x, Node) and hasattr(x, "__dataclass_fields__"):
+                        stack.extend(_command_nodes(x))
+    return out
+
+
+def iter_protos(protos) -> list:
+    """Every PROTO of a PROTO list, nested ones included."""
+    out, stack = [], list(protos or [])[::-1]
+    while stack:
+        p = stack.pop()
+        out.append(p)
+        stack.extend(reversed(p.protos))
     return out
 
 
@@ -135,6 +148,9 @@ def _command_nodes(cmd) -> list:
         v = getattr(cmd, attr, None)
         if isinstance(v, Node):
             iter_scene_nodes(v, nodes, seen)
+    for p in iter_protos(getattr(cmd, "protos", None)):
+        for n in p.body:
+            iter_scene_nodes(n, nodes, seen)
     for attr in ("value",):
         _walk_value(getattr(cmd, attr, None), nodes, seen)
     if isinstance(cmd, MultipleReplace):
@@ -158,8 +174,14 @@ def config_for_stream(stream: BifsStream, *, use_names: bool = False, predictive
     base = stream.config
     max_node = 0
     max_route = 0
+    max_proto = 0
     for au in stream.access_units:
         for cmd in au.commands:
+            for p in iter_protos(getattr(cmd, "protos", None)):
+                max_proto = max(max_proto, p.proto_id)
+                for r in p.routes:
+                    if r.route_id is not None:
+                        max_route = max(max_route, r.route_id)
             for n in _command_nodes(cmd):
                 if n.node_id is not None:
                     max_node = max(max_node, n.node_id)
@@ -175,7 +197,7 @@ def config_for_stream(stream: BifsStream, *, use_names: bool = False, predictive
     nbits = max(user, bitsize(max_node))
     if nbits == 0:
         nbits = 1
-    proto_bits = 0          # PROTOs are not supported by fbacodec's codec (always 0 here)
+    proto_bits = bitsize(max_proto)     # bifs.md §1: recomputed from the scene
     version = 2 if (proto_bits or predictive) else 1
     return replace(base, version=version, node_id_bits=nbits, route_id_bits=bitsize(max_route),
                    proto_id_bits=proto_bits, use_predictive_mf_field=bool(predictive),

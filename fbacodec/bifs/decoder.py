@@ -8,12 +8,15 @@ from ..errors import UnsupportedError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
-                     _in_ndt, _is_local, CodingState)
+                     _in_ndt, _is_local, CodingState, EVENT_TYPES, field_type_name,
+                     node_def_of, proto_node_def)
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
                     MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
-                    ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage)
+                    ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage,
+                    IS, Proto, ProtoField)
+from ..bits import bitsize
 
 __all__ = ["BifsDecoder"]
 
@@ -32,6 +35,8 @@ class BifsDecoder:
         self.gpac_list_guard = gpac_compat if gpac_list_guard is None else gpac_list_guard
         self._r: BitReader | None = None
         self._nbytes = 0
+        self.protos: dict[int, Proto] = {}      # PROTOs declared so far, by proto ID
+        self._proto_stack: list[Proto] = []     # the PROTO whose body is being decoded
 
     @property
     def stats(self) -> BifsStats | None:
@@ -85,16 +90,18 @@ class BifsDecoder:
         data = r.read_bytes(n, "SFCommandBuffer")
         commands: list = []
         if n:
-            self._pending_buffers.append((commands, data, f"{node.type}.{f.name}"))
+            # decoded later with the DEF names in scope here (a PROTO body has its own)
+            self._pending_buffers.append((commands, data, f"{node.type}.{f.name}",
+                                          self.s.nodes))
         return commands
 
     def _flush_command_buffers(self, time: int):
         s = self.s
         while self._pending_buffers:
-            commands, data, where = self._pending_buffers.pop(0)
+            commands, data, where, scope = self._pending_buffers.pop(0)
             r = BitReader(data, what=f"{where} (command buffer in AU @{time})")
-            saved = s.active_qp, s._acc
-            s.active_qp, s._acc = s.global_qp, None
+            saved = s.active_qp, s._acc, s.nodes
+            s.active_qp, s._acc, s.nodes = s.global_qp, None, scope
             nbytes, self._nbytes = self._nbytes, len(data)
             try:
                 while True:
@@ -102,7 +109,7 @@ class BifsDecoder:
                     if not r.read_bit("moreCommands"):
                         break
             finally:
-                s.active_qp, s._acc = saved
+                s.active_qp, s._acc, s.nodes = saved
                 self._nbytes = nbytes
 
     # GPAC's gf_bs_available() == 0 (§3.6): the last byte has been fetched
@@ -130,7 +137,7 @@ class BifsDecoder:
         return node
 
     def _field_ref(self, r: BitReader, node: Node, mode: str) -> FieldDef:
-        nd = node_def(node.type)
+        nd = node_def_of(node)
         fields = {"IN": nd.in_fields, "OUT": nd.out_fields, "DEF": nd.def_fields}[mode]
         pos = r.pos
         idx = r.read(nd.index_bits(mode), f"{mode} field index")
@@ -161,7 +168,7 @@ class BifsDecoder:
         if ctype == 0:
             if sub == 0:
                 target = self._node_ref(r, "NodeInsert target")
-                nd = node_def(target.type)
+                nd = node_def_of(target)
                 if not nd.has_field("children"):
                     if self.gpac_list_guard:
                         # what GPAC makes of the bogus command of fba_body AU 2 (§3.6): no
@@ -246,7 +253,7 @@ class BifsDecoder:
             return [MultipleIndexedReplace(target.node_id, f.name, values)]
         if ext == 4:
             target = self._node_ref(r, "MultipleReplace target")
-            values = self._node_fields(r, target, node_def(target.type), 0, store=False)
+            values = self._node_fields(r, target, node_def_of(target), 0, store=False)
             return [MultipleReplace(target.node_id, values)]
         if ext == 5:
             node = self._sfnode(r, "SFWorldNode", 0)
@@ -270,11 +277,80 @@ class BifsDecoder:
         s.nodes.clear()
         r.read(6, "reserved")
         s.use_names = bool(r.read_bit("useNames"))
-        pos = r.pos
-        if r.read_bit("moreProtos"):
-            raise UnsupportedError("scenes with PROTOs are not supported by fbacodec", pos,
-                                   what=r.what)
+        self.protos = {}
+        protos = self._proto_list(r, 0)
         root = self._sfnode(r, "SFTopNode", 0)
+        routes = self._routes(r)
+        return SceneReplace(root, routes, s.use_names, protos)
+
+    # -- PROTOs (bifs.md §2.6; docs/bifs-nodes.md) ---------------------------------------------
+    def _proto_list(self, r: BitReader, depth: int) -> list:
+        protos = []
+        while r.read_bit("moreProtos"):
+            protos.append(self._proto(r, depth))
+        return protos
+
+    def _proto(self, r: BitReader, depth: int) -> Proto:
+        s = self.s
+        pos = r.pos
+        if self.config.proto_id_bits == 0:
+            raise r.error("a PROTO in a stream whose BIFSConfig has protoIDbits = 0", pos=pos)
+        pid = r.read(self.config.proto_id_bits, "protoID")
+        # GPAC's dumps call the PROTO of (coded) ID k "Proto<k-1>"
+        name = self._name(r) if s.use_names else f"Proto{pid - 1}"
+        proto = Proto(pid, name)
+        while r.read_bit("moreFields"):
+            ev = EVENT_TYPES[r.read(2, "eventType")]
+            tpos = r.pos
+            code = r.read(6, "fieldType")
+            ftype = field_type_name(code)
+            if ftype is None:
+                raise r.error(f"PROTO {name}: unknown field type code {code}", pos=tpos,
+                              found=code)
+            fname = self._name(r) if s.use_names else f"_field{len(proto.fields)}"
+            pf = ProtoField(fname, ftype, ev)
+            if ev in ("field", "exposedField"):
+                pf.default = self._proto_value(r, proto, pf, depth)
+            proto.fields.append(pf)
+        self.protos[pid] = proto
+        if r.read_bit("isExternProto"):
+            proto.extern_urls = self._proto_value(r, proto, ProtoField("url", "MFURL", "field"),
+                                                  depth)
+        else:
+            proto.protos = self._proto_list(r, depth)
+            saved = s.nodes
+            s.nodes = {}                  # a PROTO body has its own DEF names
+            self._proto_stack.append(proto)
+            try:
+                while True:
+                    n = self._sfnode(r, "SFWorldNode", depth + 1)
+                    if n is not None:
+                        proto.body.append(n)
+                    if not r.read_bit("moreNodes"):
+                        break
+                proto.routes = self._routes(r)
+            finally:
+                self._proto_stack.pop()
+                s.nodes = saved
+        qpos = r.pos
+        use_quant = r.read_bit("useQuant")
+        use_anim = r.read_bit("useAnim")
+        if use_quant or use_anim:
+            raise UnsupportedError(f"PROTO {name}: interface quantisation/animation info is not "
+                                   f"supported", qpos, what=r.what)
+        return proto
+
+    def _proto_value(self, r: BitReader, proto: Proto, pf: ProtoField, depth: int):
+        """A PROTO interface default (never quantised)."""
+        fd = proto_node_def(Proto(proto.proto_id, proto.name, [pf])).fields[0]
+        saved = self.s.active_qp
+        self.s.active_qp = None
+        try:
+            return self._field(r, Node(proto.name), fd, depth)
+        finally:
+            self.s.active_qp = saved
+
+    def _routes(self, r: BitReader) -> list:
         routes = []
         if r.read_bit("hasRoutes"):
             if r.read_bit("isList"):
@@ -288,7 +364,7 @@ class BifsDecoder:
                 count = r.read(nb, "route count")
                 self._check_count(r, count, 1 + 4 * max(1, self.config.node_id_bits), cpos)
                 routes = [self._route(r) for _ in range(count)]
-        return SceneReplace(root, routes, s.use_names)
+        return routes
 
     def _indexed_value(self, r: BitReader, pos: int, cls):
         """IndexedValueInsert / IndexedValueReplace (same syntax): node, MF field, position,
@@ -354,7 +430,7 @@ class BifsDecoder:
             node = s.nodes.get(id1 + 1)
             if node is None:
                 raise r.error(f"USE of undefined node ID {id1 + 1}", pos=start)
-            if not _in_ndt(node.type, ndt):
+            if node.proto is None and not _in_ndt(node.type, ndt):
                 raise r.error(f"USE of {node.type} (ID {node.node_id}) where {ndt} is expected",
                               pos=start)
             self._set_node_key(node.type)
@@ -371,8 +447,7 @@ class BifsDecoder:
                 raise r.error(f"no node type in {ndt} after escaping through version "
                               f"{MAX_VERSION}", pos=start)
         if version == 2 and code == 1:
-            raise UnsupportedError("PROTO instances are not supported by fbacodec", start,
-                                   what=r.what)
+            return self._proto_instance(r, depth, start)
         name = node_from_code(ndt, version, code)
         if name is None:
             raise r.error(f"unknown node code {code} in {ndt} version {version}", pos=start,
@@ -399,9 +474,66 @@ class BifsDecoder:
             s._qp14_enter(False)
         return node
 
+    def _proto_instance(self, r: BitReader, depth: int, start: int) -> Node:
+        s = self.s
+        pid = r.read(self.config.proto_id_bits, "protoID")
+        proto = self.protos.get(pid)
+        if proto is None:
+            raise r.error(f"instance of undeclared PROTO ID {pid}", pos=start)
+        node = Node(proto.name, proto=proto)
+        self._set_node_key(proto.name)
+        if r.read_bit("isDEF"):
+            node.node_id = r.read(self.config.node_id_bits, "DEF node ID") + 1
+            if s.use_names:
+                node.name = self._name(r)
+            s.nodes[node.node_id] = node
+        self._node_fields(r, node, proto_node_def(proto), depth, store=True)
+        return node
+
+    def _node_fields_in_proto(self, r: BitReader, node: Node, nd: NodeDef, depth: int,
+                              values: dict) -> dict:
+        """§3.4 proto mode: fields by ALL index, each possibly IS-bound to an interface field."""
+        proto = self._proto_stack[-1]
+        pbits = bitsize(len(proto.fields) - 1) if proto.fields else 0
+
+        def interface(pos):
+            k = r.read(pbits, "IS interface field")
+            if k >= len(proto.fields):
+                raise r.error(f"IS of interface field {k}; PROTO {proto.name} has "
+                              f"{len(proto.fields)}", pos=pos)
+            return IS(proto.fields[k].name)
+
+        if r.read_bit("isMask"):
+            for f in nd.fields:
+                if r.read_bit(f"mask bit {f.name}"):
+                    if r.read_bit("isIS"):
+                        values[f.name] = interface(r.pos)
+                    else:
+                        values[f.name] = self._field(r, node, f, depth)
+            return values
+        def_fields = nd.def_fields
+        while True:
+            if r.read_bit("node list endFlag"):
+                break
+            pos = r.pos
+            if r.read_bit("isIS"):
+                idx = r.read(nd.index_bits("ALL"), "ALL field index")
+                if idx >= len(nd.fields):
+                    raise r.error(f"{node.type} has no field {idx}", pos=pos)
+                values[nd.fields[idx].name] = interface(r.pos)
+            else:
+                idx = r.read(nd.index_bits("DEF"), "DEF field index")
+                if idx >= len(def_fields):
+                    raise r.error(f"{node.type} has no DEF field {idx}", pos=pos)
+                f = def_fields[idx]
+                values[f.name] = self._field(r, node, f, depth)
+        return values
+
     def _node_fields(self, r: BitReader, node: Node, nd: NodeDef, depth: int, *,
                      store: bool) -> dict:
         values = node.fields if store else {}
+        if self._proto_stack and store:
+            return self._node_fields_in_proto(r, node, nd, depth, values)
         def_fields = nd.def_fields
         compat = self.gpac_list_guard
         if r.read_bit("isMask"):

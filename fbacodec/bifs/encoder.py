@@ -8,8 +8,10 @@ from ..errors import EncodeError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NORMAL_HELP,
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
-                     _ndt_versions, CodingState)
+                     _ndt_versions, CodingState, EVENT_TYPES, node_def_of, proto_node_def)
 from .config import _command_nodes
+from ..scene.model import IS, Proto, ProtoField
+from .nodetables import FIELD_TYPE_CODES
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
@@ -60,6 +62,8 @@ class BifsEncoder:
         self.pmf_fields = pmf_fields
         self.pmf_segments: list = []
         self._pmf_mode = "auto"          # "auto", "protect" (QP14 rule of §5.1), "off"
+        self.protos: dict[int, Proto] = {}      # PROTOs declared so far, by proto ID
+        self._proto_stack: list[Proto] = []
 
     @property
     def stats(self) -> BifsStats | None:
@@ -123,7 +127,8 @@ class BifsEncoder:
                         extra.append(cmds[i].route)
                         i += 1
                     if extra:
-                        cmd = SceneReplace(cmd.root, list(cmd.routes) + extra, cmd.use_names)
+                        cmd = SceneReplace(cmd.root, list(cmd.routes) + extra, cmd.use_names,
+                                           cmd.protos)
                 s._push("commands", type(cmd).__name__, w.pos)
                 self._command(w, cmd)
                 w.write(int(i < len(cmds)), 1)
@@ -171,7 +176,7 @@ class BifsEncoder:
         w.write(nid - 1, nb)
 
     def _field_ref(self, w: BitWriter, node: Node, fname: str, mode: str) -> FieldDef:
-        nd = node_def(node.type)
+        nd = node_def_of(node)
         fields = {"IN": nd.in_fields, "OUT": nd.out_fields, "DEF": nd.def_fields}[mode]
         for i, f in enumerate(fields):
             if f.name == fname:
@@ -207,31 +212,18 @@ class BifsEncoder:
             w.write(3, 2)
             self.written.clear()
             s.nodes.clear()
+            self.protos = {}
             w.write(0, 6)
             s.use_names = bool(cmd.use_names)
             w.write(int(s.use_names), 1)
-            w.write(0, 1)                                   # ProtoList: no PROTO
+            self._proto_list(w, getattr(cmd, "protos", None) or [], 0)
             self._sfnode(w, cmd.root, "SFTopNode", 0)
-            routes = cmd.routes
-            w.write(int(bool(routes)), 1)
-            if routes:
-                n = len(routes)
-                if bitsize(n) + 5 > n:
-                    w.write(1, 1)
-                    for k, rt in enumerate(routes):
-                        self._route(w, rt)
-                        w.write(int(k + 1 < n), 1)
-                else:
-                    w.write(0, 1)
-                    w.write(bitsize(n), 5)
-                    w.write(n, bitsize(n))
-                    for rt in routes:
-                        self._route(w, rt)
+            self._routes(w, cmd.routes)
         elif isinstance(cmd, NodeInsert):
             w.write(0, 2)
             w.write(0, 2)
             target = self._node_ref(w, cmd.target, "NodeInsert target")
-            nd = node_def(target.type)
+            nd = node_def_of(target)
             if not nd.has_field("children"):
                 raise EncodeError(f"NodeInsert into {target.type}, which has no children field "
                                   f"(use IndexedValueInsert)")
@@ -309,7 +301,7 @@ class BifsEncoder:
             w.write(1, 2)
             w.write(4, 8)
             target = self._node_ref(w, cmd.node, "MultipleReplace target")
-            nd = node_def(target.type)
+            nd = node_def_of(target)
             names = {f.name for f in nd.def_fields}
             for k in cmd.values:
                 if k not in names:
@@ -338,6 +330,130 @@ class BifsEncoder:
             self.written.discard(cmd.node)
         else:
             raise EncodeError(f"cannot encode command {cmd!r}")
+
+    def _routes(self, w: BitWriter, routes):
+        w.write(int(bool(routes)), 1)
+        if routes:
+            n = len(routes)
+            if bitsize(n) + 5 > n:
+                w.write(1, 1)
+                for k, rt in enumerate(routes):
+                    self._route(w, rt)
+                    w.write(int(k + 1 < n), 1)
+            else:
+                w.write(0, 1)
+                w.write(bitsize(n), 5)
+                w.write(n, bitsize(n))
+                for rt in routes:
+                    self._route(w, rt)
+
+    # -- PROTOs (bifs.md §2.6; docs/bifs-nodes.md) ---------------------------------------------
+    def _proto_list(self, w: BitWriter, protos, depth: int):
+        for p in protos:
+            w.write(1, 1)
+            self._proto(w, p, depth)
+        w.write(0, 1)
+
+    def _proto(self, w: BitWriter, p: Proto, depth: int):
+        s = self.s
+        nb = self.config.proto_id_bits
+        if nb == 0 or not 0 <= p.proto_id < (1 << nb):
+            raise EncodeError(f"PROTO {p.name}: ID {p.proto_id} does not fit protoIDbits = {nb}")
+        w.write(p.proto_id, nb)
+        if s.use_names:
+            self._name(w, p.name)
+        for pf in p.fields:
+            w.write(1, 1)
+            if pf.event not in EVENT_TYPES or pf.type not in FIELD_TYPE_CODES:
+                raise EncodeError(f"PROTO {p.name}.{pf.name}: bad event/field type "
+                                  f"{pf.event} {pf.type}")
+            w.write(EVENT_TYPES.index(pf.event), 2)
+            w.write(FIELD_TYPE_CODES[pf.type], 6)
+            if s.use_names:
+                self._name(w, pf.name)
+            if pf.event in ("field", "exposedField"):
+                self._proto_value(w, p, pf, pf.default, depth)
+        w.write(0, 1)
+        self.protos[p.proto_id] = p
+        if p.extern_urls is not None:
+            w.write(1, 1)
+            self._proto_value(w, p, ProtoField("url", "MFURL", "field"), p.extern_urls, depth)
+        else:
+            w.write(0, 1)
+            self._proto_list(w, p.protos, depth)
+            saved = s.nodes, self.written
+            s.nodes, self.written = {}, set()        # a PROTO body has its own DEF names
+            self._proto_stack.append(p)
+            try:
+                body = list(p.body) or [None]        # an empty body is one NULL node
+                for k, n in enumerate(body):
+                    self._sfnode(w, n, "SFWorldNode", depth + 1)
+                    w.write(int(k + 1 < len(body)), 1)
+                self._routes(w, p.routes)
+            finally:
+                self._proto_stack.pop()
+                s.nodes, self.written = saved
+        w.write(0, 1)                                # useQuant
+        w.write(0, 1)                                # useAnim
+
+    def _proto_value(self, w: BitWriter, p: Proto, pf: ProtoField, value, depth: int):
+        fd = proto_node_def(Proto(p.proto_id, p.name, [pf])).fields[0]
+        saved = self.s.active_qp
+        self.s.active_qp = None                      # interface defaults are never quantised
+        try:
+            if value is None and fd.is_mf:
+                value = []
+            self._field(w, Node(p.name), fd, value, depth)
+        finally:
+            self.s.active_qp = saved
+
+    def _node_fields_in_proto(self, w: BitWriter, node: Node, nd: NodeDef, depth: int):
+        """§3.4 proto mode: ALL-indexed fields, IS bindings as interface field indices."""
+        proto = self._proto_stack[-1]
+        pbits = bitsize(len(proto.fields) - 1) if proto.fields else 0
+        names = [pf.name for pf in proto.fields]
+        todo = []
+        for f in nd.fields:
+            if f.name not in node.fields:
+                continue
+            v = node.fields[f.name]
+            if isinstance(v, IS):
+                if v.field not in names:
+                    raise EncodeError(f"{node.type}.{f.name} IS {v.field}: PROTO {proto.name} "
+                                      f"has no such field")
+                todo.append(f)
+            elif f.def_ is not None and not _is_default(f, v,
+                                                         signed_zero=not self.gpac_compat):
+                todo.append(f)
+        count = len(nd.fields)
+        wbits = nd.index_bits("DEF")
+        k = len(todo)
+        if count > 0 and count < 1 + k * (1 + wbits):
+            w.write(1, 1)
+            present = {f.name for f in todo}
+            for f in nd.fields:
+                p = f.name in present
+                w.write(int(p), 1)
+                if p:
+                    v = node.fields[f.name]
+                    w.write(int(isinstance(v, IS)), 1)
+                    if isinstance(v, IS):
+                        w.write(names.index(v.field), pbits)
+                    else:
+                        self._field(w, node, f, v, depth)
+            return
+        w.write(0, 1)
+        for f in todo:
+            w.write(0, 1)
+            v = node.fields[f.name]
+            w.write(int(isinstance(v, IS)), 1)
+            if isinstance(v, IS):
+                w.write(f.all, nd.index_bits("ALL"))
+                w.write(names.index(v.field), pbits)
+            else:
+                w.write(f.def_, wbits)
+                self._field(w, node, f, v, depth)
+        w.write(1, 1)
 
     def _route_id(self, w: BitWriter, rid: int):
         nb = self.config.route_id_bits
@@ -385,18 +501,21 @@ class BifsEncoder:
             return
         if not isinstance(node, Node):
             raise EncodeError(f"expected a node or None in a {ndt} field, got {node!r}")
-        if not is_known_node(node.type):
+        if node.proto is None and not is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
         if node.node_id is not None and node.node_id in self.written:
             if s.nodes.get(node.node_id) is not node:
                 raise EncodeError(f"node ID {node.node_id} is used by two different nodes "
                                   f"({s.nodes.get(node.node_id)!r} and {node!r})")
-            if not _in_ndt(node.type, ndt):
+            if node.proto is None and not _in_ndt(node.type, ndt):
                 raise EncodeError(f"USE of {node.type} where {ndt} is expected")
             self._set_node_key(node.type)
             w.write(1, 1)
             self._write_id(w, node.node_id, "USE")
             s._qp14_use(node)
+            return
+        if node.proto is not None:
+            self._proto_instance(w, node, ndt, depth)
             return
         vc = _ndt_versions(ndt, node.type)
         if vc is None:
@@ -427,7 +546,33 @@ class BifsEncoder:
         if is_coord:
             s._qp14_enter(False)
 
+    def _proto_instance(self, w: BitWriter, node: Node, ndt: str, depth: int):
+        """A PROTO instance: the v1 escape, v2 code 1 (PROTO), the protoID, then its DEF and
+        interface fields like a node's."""
+        s = self.s
+        proto = node.proto
+        if self.protos.get(proto.proto_id) is not proto:
+            raise EncodeError(f"instance of PROTO {proto.name}, which is not declared before")
+        self._set_node_key(proto.name)
+        w.write(0, 1)
+        w.write(0, ndt_table(ndt, 1)[0])
+        w.write(1, ndt_table(ndt, 2)[0])
+        w.write(proto.proto_id, self.config.proto_id_bits)
+        if node.node_id is not None:
+            w.write(1, 1)
+            self._write_id(w, node.node_id, f"DEF {node.type}")
+            if s.use_names:
+                self._name(w, node.name if node.name is not None else f"N{node.node_id - 1}")
+            self.written.add(node.node_id)
+            s.nodes[node.node_id] = node
+        else:
+            w.write(0, 1)
+        self._node_fields(w, node, proto_node_def(proto), depth)
+
     def _node_fields(self, w: BitWriter, node: Node, nd: NodeDef, depth: int):
+        if self._proto_stack:
+            self._node_fields_in_proto(w, node, nd, depth)
+            return
         def_fields = nd.def_fields
         names = {f.name for f in nd.fields}
         for k in node.fields:

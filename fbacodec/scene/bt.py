@@ -64,11 +64,12 @@ from typing import Any, Iterable
 
 from ..errors import EncodeError, FormatWarning, ParseError
 from ..bifs import nodetables as nt
+from ..bifs.coding import proto_node_def
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage)
+                    SceneReplace, SFImage, IS, Proto, ProtoField)
 
 __all__ = ["BtDocument", "read_bt", "write_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -284,6 +285,11 @@ def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int],
 
 # --- parser ----------------------------------------------------------------------------------
 
+def _node_def(node: Node) -> nt.NodeDef:
+    """The field table of ``node`` (its PROTO's interface for an instance)."""
+    return proto_node_def(node.proto) if node.proto is not None else nt.node_def(node.type)
+
+
 def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
     if ndt is None or ndt == "SFWorldNode":
         return True
@@ -292,6 +298,12 @@ def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
 
 # object descriptor commands (UPDATE OD, REMOVE ESD, ...): they belong to the OD stream
 _OD_COMMAND_TARGETS = frozenset(("OD", "ESD", "IPMPD", "IPMPDX"))
+_EMPTY_DEFAULT = {"SFBool": "FALSE", "SFString": '""', "SFURL": '""', "SFNode": "NULL",
+                  "SFImage": "0 0 0", "SFVec2f": "0 0", "SFVec3f": "0 0 0", "SFColor": "0 0 0",
+                  "SFRotation": "0 0 1 0", "SFVec4f": "0 0 0 0"}
+_EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "eventIn",
+                  "eventOut": "eventOut", "inputOnly": "eventIn", "outputOnly": "eventOut",
+                  "initializeOnly": "field", "inputOutput": "exposedField"}
 
 
 class _Parser:
@@ -308,6 +320,9 @@ class _Parser:
         self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
         self.warned_od = False                      # OD commands skipped (one warning)
         self.deferred_buffers: list = []            # command buffers with forward references
+        self.protos: dict[str, Proto] = {}          # PROTOs declared so far, by name
+        self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
+        self.scene_protos: list[Proto] = []
         self.od_only_block = False
 
     # token helpers
@@ -560,7 +575,7 @@ class _Parser:
             if node is None:
                 raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
                                  f"before", nt_)
-            if not _node_in_ndt(node.type, ndt):
+            if node.proto is None and not _node_in_ndt(node.type, ndt):
                 raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
                                  f"(expects {ndt})", nt_)
             return node
@@ -573,14 +588,17 @@ class _Parser:
             name_tok = self.expect_word("a name after DEF")
         t = self.expect_word(f"a node type ({what})")
         if t.text in ("PROTO", "EXTERNPROTO"):
-            raise self.error("PROTO not supported", t)
-        if not nt.is_known_node(t.text):
+            raise self.error("a PROTO declaration is not a node value", t)
+        proto = self.protos.get(t.text)
+        if proto is not None:
+            node, nd = Node(t.text, proto=proto), proto_node_def(proto)
+        elif not nt.is_known_node(t.text):
             raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
                              f"{', '.join(sorted(nt.known_nodes()))}", t)
-        if not _node_in_ndt(t.text, ndt):
+        elif not _node_in_ndt(t.text, ndt):
             raise self.error(f"node {t.text} is not valid in {what} (expects {ndt})", t)
-        nd = nt.node_def(t.text)
-        node = Node(t.text)
+        else:
+            node, nd = Node(t.text), nt.node_def(t.text)
         if name_tok is not None:
             name = name_tok.text
             if name in self.scope:
@@ -603,12 +621,15 @@ class _Parser:
                 self.pending_routes.append(self.route_statement())
                 continue
             if ft.text in ("PROTO", "EXTERNPROTO"):
-                raise self.error("PROTO not supported", ft)
+                raise self.error("a PROTO cannot be declared inside a node", ft)
             self.next()
             fd = _field_of(nd, ft.text)
             if fd is None:
                 raise self.error(f"unknown field {ft.text!r} of node {t.text}; expected one of "
                                  f"{', '.join(f.name for f in nd.fields)}", ft)
+            if self.is_word("IS"):
+                node.fields[fd.name] = self.is_binding(fd, t.text)
+                continue
             if fd.event in ("eventIn", "eventOut"):
                 raise self.error(f"{t.text}.{fd.name} is an {fd.event} and cannot have a value", ft)
             if fd.name in node.fields:
@@ -642,7 +663,7 @@ class _Parser:
     def field_ref(self, node: Node, name: str, what: str) -> nt.FieldDef:
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word(f"a field name of {node.type}")
-        fd = _field_of(nt.node_def(node.type), ft.text)
+        fd = _field_of(_node_def(node), ft.text)
         if fd is None:
             raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
         return fd
@@ -681,7 +702,7 @@ class _Parser:
         name, node, t = self.typed_ref(f"route {kind}")
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word(f"a field name of {node.type}")
-        nd = nt.node_def(node.type)
+        nd = _node_def(node)
         fname = ft.text
         if not nd.has_field(fname):
             base = fname
@@ -732,7 +753,10 @@ class _Parser:
                 top_routes.append(self.route_statement())
                 continue
             if t.kind == "word" and t.text in ("PROTO", "EXTERNPROTO"):
-                raise self.error("PROTO not supported")
+                if roots:
+                    raise self.error("PROTO declarations must come before the scene node")
+                self.scene_protos.append(self.proto_declaration())
+                continue
             if t.kind == "word" and t.text in ("InitialObjectDescriptor", "ObjectDescriptor"):
                 raise self.error(f"{t.text} must come first")
             if t.kind != "word":
@@ -759,7 +783,8 @@ class _Parser:
                 root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
         stream = doc.stream
         if root is not None or top_routes:
-            stream.access_units.append(AccessUnit(0, [SceneReplace(root, top_routes)], True))
+            stream.access_units.append(AccessUnit(
+                0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)
         doc.names = dict(self.node_ids)
         doc.route_names = dict(self.route_ids)
@@ -776,6 +801,94 @@ class _Parser:
         else:       # MP4Box's defaults for a scene without BIFSConfig
             stream.config = BifsConfig(node_id_bits=need_bits, route_id_bits=max_rid.bit_length())
         return doc
+
+    # PROTOs (docs/bifs-nodes.md)
+    def proto_declaration(self) -> Proto:
+        """``PROTO Name [ interface ] { body }`` or ``EXTERNPROTO Name [ interface ] urls``.
+        PROTO IDs are given in declaration order from 1 (MP4Box: protoIDbits = bitsize of
+        the count)."""
+        kw = self.next()
+        extern = kw.text == "EXTERNPROTO"
+        nt_ = self.expect_word(f"a name after {kw.text}")
+        if nt.is_known_node(nt_.text):
+            raise self.error(f"PROTO name {nt_.text!r} is already a node type", nt_)
+        self.next_proto_id = getattr(self, "next_proto_id", 0) + 1
+        proto = Proto(self.next_proto_id, nt_.text)
+        self.expect_punct("[", f"opening the interface of {nt_.text}")
+        while not self.is_punct("]"):
+            et = self.expect_word("an event type (field, exposedField, eventIn, eventOut)")
+            ev = _EVENT_ALIASES.get(et.text)
+            if ev is None:
+                raise self.expected("field, exposedField, eventIn or eventOut", et)
+            tt = self.expect_word("a field type")
+            if tt.text not in nt.FIELD_TYPE_CODES:
+                raise self.error(f"unknown field type {tt.text!r} in PROTO {nt_.text}", tt)
+            fn = self.expect_word("a field name")
+            pf = ProtoField(fn.text, tt.text, ev)
+            if ev in ("field", "exposedField"):
+                fd = proto_node_def(Proto(0, nt_.text, [pf])).fields[0]
+                nxt = self.peek()
+                if extern and (self.is_punct("]") or (nxt.kind == "word"
+                                                      and nxt.text in _EVENT_ALIASES)):
+                    # an EXTERNPROTO field without a default: the type's empty value
+                    pf.default = nt.parse_default(tt.text, "[]" if tt.text.startswith("MF")
+                                                  else _EMPTY_DEFAULT.get(tt.text, "0"))
+                else:
+                    pf.default = self.field_value(fd, f"{nt_.text}.{fn.text}")
+            proto.fields.append(pf)
+        self.next()
+        if extern:
+            fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
+            proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
+                                 if self.is_punct("[") else
+                                 [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
+            del fd
+            self.protos[proto.name] = proto
+            return proto
+        self.protos[proto.name] = proto          # instances may appear in its own body? no:
+        self.expect_punct("{", f"opening the body of PROTO {nt_.text}")
+        pending, self.pending_routes = self.pending_routes, []
+        # a PROTO body has its own DEF names
+        outer = self.defined, self.scope
+        self.defined, self.scope = {}, set()
+        self.proto_stack.append(proto)
+        try:
+            while not self.is_punct("}"):
+                t = self.peek()
+                if t.kind == "eof":
+                    raise self.expected(f"'}}' closing PROTO {nt_.text}")
+                if t.kind == "word" and t.text in ("PROTO", "EXTERNPROTO"):
+                    proto.protos.append(self.proto_declaration())
+                elif t.kind == "word" and (t.text == "ROUTE" or (t.text == "DEF" and
+                                                                  self.is_word("ROUTE", 2))):
+                    self.pending_routes.append(self.route_statement())
+                else:
+                    proto.body.append(self.sf_node("SFWorldNode", f"PROTO {nt_.text}",
+                                                   allow_null=False))
+            self.next()
+            proto.routes = self.pending_routes
+        finally:
+            self.proto_stack.pop()
+            self.pending_routes = pending
+            self.defined, self.scope = outer
+        return proto
+
+    def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:
+        t = self.next()                                          # IS
+        if not self.proto_stack:
+            raise self.error(f"IS outside a PROTO body ({ntype}.{fd.name})", t)
+        proto = self.proto_stack[-1]
+        pt = self.expect_word(f"an interface field of PROTO {proto.name}")
+        try:
+            pf = proto.field(pt.text)
+        except KeyError:
+            raise self.error(f"PROTO {proto.name} has no interface field {pt.text!r}",
+                             pt) from None
+        if pf.type != fd.type and not (pf.type in ("MFString", "MFURL")
+                                       and fd.type in ("MFString", "MFURL")):
+            raise self.error(f"{ntype}.{fd.name} ({fd.type}) IS {pt.text} ({pf.type}): the "
+                             f"types differ", pt)
+        return IS(pf.name)
 
     def skip_od_command(self, t: _Tok) -> None:
         """``UPDATE OD [...]``, ``REMOVE ESD [...]``, ...: object descriptor commands belong to
@@ -867,7 +980,7 @@ class _Parser:
             cmds.append(GlobalQuantizer(self.sf_node("SFWorldNode", "GLOBALQP")))
         elif w == "MULTIPLEREPLACE":
             name, node, _ = self.typed_ref("MULTIPLEREPLACE")
-            nd = nt.node_def(node.type)
+            nd = _node_def(node)
             self.expect_punct("{", "after the MULTIPLEREPLACE node name")
             values: dict[str, Any] = {}
             while not self.is_punct("}"):
@@ -967,18 +1080,18 @@ class _Parser:
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word("a field name")
         pos = -1 if append else self.index()
-        if ft.text == "children" and (at or node is None or not nt.node_def(node.type).has_field(
+        if ft.text == "children" and (at or node is None or not _node_def(node).has_field(
                 "children")):
             # NodeInsert into the target's child list.  GPAC's own dump can print this for a node
             # without a "children" field (fba_body_dec.bt), so the field is not checked here.
             ndt = None
-            if node is not None and nt.node_def(node.type).has_field("children"):
-                ndt = nt.node_def(node.type).field("children").ndt
+            if node is not None and _node_def(node).has_field("children"):
+                ndt = _node_def(node).field("children").ndt
             cmds.append(NodeInsert(nid, self.sf_node(ndt, f"INSERT into {name}.children"), pos))
             return
         if node is None:
             raise self.error(f"node {name!r} is not defined in this text", t)
-        fd = _field_of(nt.node_def(node.type), ft.text)
+        fd = _field_of(_node_def(node), ft.text)
         if fd is None:
             raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
         self._need_mf(fd, node)
@@ -1190,7 +1303,7 @@ class _Writer:
             head = f"DEF {name} {node.type}"
         if not nt.is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
-        nd = nt.node_def(node.type)
+        nd = _node_def(node)
         if not node.fields:
             self.lines.append(f"{pad}{prefix}{head} {{}}")
             return
@@ -1345,6 +1458,16 @@ def config_iod(config: BifsConfig, iod: dict | None = None) -> dict:
     return iod
 
 
+def _refuse_protos(stream: BifsStream, what: str) -> None:
+    """Writing PROTO declarations and instances is not done yet: say so rather than drop
+    them."""
+    for au in stream.access_units:
+        for c in au.commands:
+            if getattr(c, "protos", None):
+                raise EncodeError(f"writing PROTOs ({c.protos[0].name}, ...) as {what} is not "
+                                  f"supported yet")
+
+
 def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | None = None,
              names: dict[str, int] | None = None, iod: dict | None = None) -> str:
     """The stream as BT text in MP4Box's dump style (see the module docstring).
@@ -1361,6 +1484,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         iod = iod if iod is not None else doc_or_stream.iod
     else:
         stream = doc_or_stream
+    _refuse_protos(stream, "BT")
     id_names: dict[int, str] = {}
     for n, i in (names or {}).items():
         m = _AUTO_NODE.match(n)

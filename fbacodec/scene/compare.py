@@ -101,7 +101,11 @@ class _Differ:
         if self.names and a.name != b.name:
             return f"{path}: {a.type} DEF name {a.name!r} != {b.name!r}"
         keys = list(a.fields) + [k for k in b.fields if k not in a.fields]
-        nd = nt.node_def(a.type) if nt.is_known_node(a.type) else None
+        if a.proto is not None:
+            from ..bifs.coding import proto_node_def
+            nd = proto_node_def(a.proto)
+        else:
+            nd = nt.node_def(a.type) if nt.is_known_node(a.type) else None
         for k in keys:
             if k in a.fields and k in b.fields:
                 va, vb = a.fields[k], b.fields[k]

@@ -37,6 +37,7 @@ class Node:
     fields: dict[str, Any] = field(default_factory=dict)
     node_id: int | None = None                    # DEF ID, 1-based
     name: str | None = None                       # DEF name (BT DEF name; in the bitstream iff useNames)
+    proto: "Proto | None" = None                  # a PROTO instance: its Proto (type = proto name)
 
     def __repr__(self) -> str:
         d = f" DEF {self.name or self.node_id}" if self.node_id is not None else ""
@@ -66,6 +67,45 @@ class Route:
     name: str | None = None
 
 
+# --- PROTOs (bifs.md §2.6, docs/bifs-nodes.md) ------------------------------------------------
+
+@dataclass(eq=False)
+class ProtoField:
+    """One interface field of a PROTO: its event type ("field", "exposedField", "eventIn",
+    "eventOut"), its field type ("SFVec3f", "MFNode", ...) and, for fields and exposedFields,
+    its default value."""
+    name: str
+    type: str
+    event: str
+    default: Any = None
+
+
+@dataclass(eq=False)
+class Proto:
+    """A PROTO (``extern_urls is None``) or an EXTERNPROTO (then ``body`` is empty).  ``body``:
+    the nodes of its definition, whose fields may be :class:`IS` bindings; ``routes``: its
+    internal ROUTEs; ``protos``: PROTOs declared inside it."""
+    proto_id: int
+    name: str
+    fields: list[ProtoField] = field(default_factory=list)
+    body: list = field(default_factory=list)
+    routes: list = field(default_factory=list)
+    protos: list = field(default_factory=list)
+    extern_urls: list | None = None
+
+    def field(self, name: str) -> ProtoField:
+        for f in self.fields:
+            if f.name == name:
+                return f
+        raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class IS:
+    """A field of a node in a PROTO body bound to the PROTO's interface field ``field``."""
+    field: str
+
+
 # --- commands (bifs.md §2) -------------------------------------------------------------------
 
 @dataclass(eq=False)
@@ -73,6 +113,7 @@ class SceneReplace:
     root: Node | None
     routes: list[Route] = field(default_factory=list)
     use_names: bool = False
+    protos: list[Proto] = field(default_factory=list)     # the scene's PROTO list
 
 
 @dataclass(eq=False)

@@ -419,11 +419,12 @@ def test_specific_errors():
     # a command on an undefined node
     with pytest.raises(BitstreamError, match="not defined"):
         BifsDecoder(cfg).decode_au(bytes([0b10010100, 0, 0, 0, 0]))
-    # PROTOs: unsupported, with a clear message
+    # a PROTO in a stream whose config has no protoIDbits: malformed, at the PROTO's bit
     w = BitWriter()
     w.write(3, 2); w.write(0, 7); w.write(1, 1); w.write(0, 6)  # noqa: E702
-    with pytest.raises(UnsupportedError, match="PROTO"):
+    with pytest.raises(BitstreamError, match="protoIDbits = 0") as e:
         BifsDecoder(cfg).decode_au(w.getvalue())
+    assert e.value.pos == 10
     # vector count larger than the bits left
     st = stream([SceneReplace(Node("Group", {"children": [
         Node("Face", {"fit": Node("FIT", node_id=1)})]}))])

@@ -423,7 +423,7 @@ BAD = [
      "expected a number (Transform.translation, SFVec3f component 3 of 3), found 'children'"),
     ("Group { children [\n  USE NOPE\n] }", 2, 7, "USE of undefined name 'NOPE'"),
     ("Group { children [ Blob { } ] }", 1, 20, "unknown node type 'Blob'"),
-    ("PROTO X [ ] { }\nGroup { }", 1, 1, "PROTO not supported"),
+    ("PROTO X [ field SFFoo a 0 ] { }\nGroup { }", 1, 17, "unknown field type"),
     ("Group { }\n}", 2, 1, "expected a node, ROUTE or AT block, found '}'"),
     ('Group { children [ WorldInfo { title "abc } ] }', 1, 38, "unterminated string"),
     ("Group { children [ Face { fap Viseme { } } ] }", 1, 31,

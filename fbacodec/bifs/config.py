@@ -148,9 +148,6 @@ def _command_nodes(cmd) -> list:
         v = getattr(cmd, attr, None)
         if isinstance(v, Node):
             iter_scene_nodes(v, nodes, seen)
-    for p in iter_protos(getattr(cmd, "protos", None)):
-        for n in p.body:
-            iter_scene_nodes(n, nodes, seen)
     for attr in ("value",):
         _walk_value(getattr(cmd, attr, None), nodes, seen)
     if isinstance(cmd, MultipleReplace):
@@ -179,6 +176,11 @@ def config_for_stream(stream: BifsStream, *, use_names: bool = False, predictive
         for cmd in au.commands:
             for p in iter_protos(getattr(cmd, "protos", None)):
                 max_proto = max(max_proto, p.proto_id)
+                # a body's own node IDs (numbered from 1) share the stream's nodeIDbits
+                for b in p.body:
+                    for n in iter_scene_nodes(b):
+                        if n.node_id is not None:
+                            max_node = max(max_node, n.node_id)
                 for r in p.routes:
                     if r.route_id is not None:
                         max_route = max(max_route, r.route_id)

@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 from ..bits import BitReader
-from ..errors import UnsupportedError
+import warnings
+
+from ..errors import BitstreamError, FormatWarning, UnsupportedError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
@@ -108,6 +110,16 @@ class BifsDecoder:
                     commands.extend(self._command(r))
                     if not r.read_bit("moreCommands"):
                         break
+            except BitstreamError as e:
+                if not self.gpac_list_guard:
+                    raise
+                # GPAC's end-of-AU list guard (§3.6) acts inside buffers too and then fails
+                # on buffers whose last list ends in their last byte; its dump shows them
+                # empty (suite: bifs-media-imagetexture-url-change): so does gpac_compat
+                commands.clear()
+                warnings.warn(f"{where}: GPAC's decoder cannot read this command buffer "
+                              f"({e}); left empty as GPAC does (decode without gpac_compat "
+                              f"to read it)", FormatWarning, stacklevel=3)
             finally:
                 s.active_qp, s._acc, s.nodes = saved
                 self._nbytes = nbytes
@@ -317,11 +329,12 @@ class BifsDecoder:
             proto.extern_urls = self._proto_value(r, proto, ProtoField("url", "MFURL", "field"),
                                                   depth)
         else:
-            proto.protos = self._proto_list(r, depth)
-            saved = s.nodes
-            s.nodes = {}                  # a PROTO body has its own DEF names
+            saved = s.nodes, self.protos
+            # a PROTO body has its own DEF names and PROTO IDs
+            s.nodes, self.protos = {}, dict(self.protos)
             self._proto_stack.append(proto)
             try:
+                proto.protos = self._proto_list(r, depth)
                 while True:
                     n = self._sfnode(r, "SFWorldNode", depth + 1)
                     if n is not None:
@@ -331,7 +344,7 @@ class BifsDecoder:
                 proto.routes = self._routes(r)
             finally:
                 self._proto_stack.pop()
-                s.nodes = saved
+                s.nodes, self.protos = saved
         qpos = r.pos
         use_quant = r.read_bit("useQuant")
         use_anim = r.read_bit("useAnim")

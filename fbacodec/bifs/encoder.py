@@ -380,11 +380,12 @@ class BifsEncoder:
             self._proto_value(w, p, ProtoField("url", "MFURL", "field"), p.extern_urls, depth)
         else:
             w.write(0, 1)
-            self._proto_list(w, p.protos, depth)
-            saved = s.nodes, self.written
-            s.nodes, self.written = {}, set()        # a PROTO body has its own DEF names
+            saved = s.nodes, self.written, self.protos
+            # a PROTO body has its own DEF names and PROTO IDs
+            s.nodes, self.written, self.protos = {}, set(), dict(self.protos)
             self._proto_stack.append(p)
             try:
+                self._proto_list(w, p.protos, depth)
                 body = list(p.body) or [None]        # an empty body is one NULL node
                 for k, n in enumerate(body):
                     self._sfnode(w, n, "SFWorldNode", depth + 1)
@@ -392,7 +393,7 @@ class BifsEncoder:
                 self._routes(w, p.routes)
             finally:
                 self._proto_stack.pop()
-                s.nodes, self.written = saved
+                s.nodes, self.written, self.protos = saved
         w.write(0, 1)                                # useQuant
         w.write(0, 1)                                # useAnim
 

@@ -234,11 +234,50 @@ def _tokenize(text: str, source: str) -> tuple[list[_Tok], list[tuple[str, int, 
 
 # --- ID assignment ---------------------------------------------------------------------------
 
+def _proto_body_tokens(toks: list[_Tok]) -> set[int]:
+    """Indices of the tokens inside PROTO bodies (``PROTO name [ ... ] { here }``)."""
+    out: set[int] = set()
+    k = 0
+    n = len(toks)
+    while k < n:
+        t = toks[k]
+        if t.kind == "word" and t.text == "PROTO" and k + 2 < n and toks[k + 2].text == "[":
+            j = k + 2
+            depth = 0
+            while j < n:                           # the interface
+                if toks[j].kind == "punct" and toks[j].text in "[{":
+                    depth += 1
+                elif toks[j].kind == "punct" and toks[j].text in "]}":
+                    depth -= 1
+                    if depth == 0:
+                        break
+                j += 1
+            j += 1
+            if j < n and toks[j].kind == "punct" and toks[j].text == "{":
+                start = j
+                depth = 0
+                while j < n:
+                    if toks[j].kind == "punct" and toks[j].text in "[{":
+                        depth += 1
+                    elif toks[j].kind == "punct" and toks[j].text in "]}":
+                        depth -= 1
+                        if depth == 0:
+                            break
+                    j += 1
+                out.update(range(start, j + 1))
+            k = j
+        k += 1
+    return out
+
+
 def _assign_ids(toks: list[_Tok], pragmas, source: str) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring)."""
     node_names: list[_Tok] = []
     route_names: list[_Tok] = []
+    in_proto = _proto_body_tokens(toks)
     for k, t in enumerate(toks[:-2]):
+        if k in in_proto:
+            continue            # a PROTO body numbers its nodes itself (Parser.proto_declaration)
         if t.kind == "word" and t.text == "DEF" and toks[k + 1].kind == "word":
             nxt = toks[k + 2]
             (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
@@ -603,7 +642,14 @@ class _Parser:
             name = name_tok.text
             if name in self.scope:
                 raise self.error(f"name {name!r} is DEF'd twice", name_tok)
-            node.node_id = self.node_ids[name]
+            if self.proto_stack:
+                # a PROTO body numbers its DEF'd nodes from 1 in text order
+                ids = self.proto_node_ids
+                if name not in ids:
+                    ids[name] = len(ids) + 1
+                node.node_id = ids[name]
+            else:
+                node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
         self.depth += 1
@@ -687,7 +733,12 @@ class _Parser:
             self.next()
             nt_ = self.expect_word("a route name")
             name = nt_.text
-            rid = self.route_ids[name]
+            if self.proto_stack:
+                # a PROTO body numbers its DEF'd routes from 1 in text order
+                ids = self.proto_route_ids
+                rid = ids.setdefault(name, len(ids) + 1)
+            else:
+                rid = self.route_ids[name]
             self.max_route_id = max(self.max_route_id, rid)
             m = _AUTO_ROUTE.match(name)
             if m and int(m.group(1)) + 1 == rid:
@@ -722,6 +773,8 @@ class _Parser:
 
     def route_id_ref(self) -> int:
         t = self.expect_word("a route name")
+        if self.proto_stack and t.text in getattr(self, "proto_route_ids", {}):
+            return self.proto_route_ids[t.text]
         if t.text in self.route_ids:
             return self.route_ids[t.text]
         m = _AUTO_ROUTE.match(t.text)
@@ -849,8 +902,11 @@ class _Parser:
         self.expect_punct("{", f"opening the body of PROTO {nt_.text}")
         pending, self.pending_routes = self.pending_routes, []
         # a PROTO body has its own DEF names
-        outer = self.defined, self.scope
-        self.defined, self.scope = {}, set()
+        outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
+                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
+        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested)
+        (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
+         self.proto_route_ids) = {}, set(), 0, {}, {}
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -870,7 +926,8 @@ class _Parser:
         finally:
             self.proto_stack.pop()
             self.pending_routes = pending
-            self.defined, self.scope = outer
+            (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
+             self.proto_route_ids) = outer
         return proto
 
     def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:

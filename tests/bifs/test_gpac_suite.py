@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 141
-MIN_ENCODED = 142
+MIN_DECODED = 146
+MIN_ENCODED = 150
 
 
 def _report():
@@ -93,3 +93,49 @@ def test_command_buffer_contents():
     assert [type(c) for c in second] == [FieldReplace, RouteDelete, RouteDelete]
     assert second[0].field == "point" and second[0].value[1] == (-50.0, 100.0)
     assert [c.route_id for c in second[1:]] == [1, 2]
+
+
+def test_buffer_gpac_cannot_read():
+    """GPAC's end-of-AU list guard makes its decoder fail on this buffer (its dump shows it
+    empty): gpac_compat reproduces that with a warning; the default decoding reads it."""
+    from fbacodec.bifs.codec import decode_stream
+    from fbacodec.bifs.config import iter_scene_nodes
+    from fbacodec.containers.nhnt import read_nhnt
+    from fbacodec.errors import FormatWarning
+    from fbacodec.scene.model import ODUrl
+
+    def buffers(**kw):
+        st = decode_stream(read_nhnt(SUITE / "bifs-media-imagetexture-url-change"), **kw)
+        return [n.fields["buffer"] for n in iter_scene_nodes(st.access_units[0].commands[0].root)
+                if n.type == "Conditional"]
+
+    plain = buffers()
+    assert [[(c.field, c.value) for c in b] for b in plain] == [[("url", [ODUrl(20)])],
+                                                                [("url", [ODUrl(10)])]]
+    with pytest.warns(FormatWarning, match="cannot read this command buffer"):
+        assert buffers(gpac_compat=True) == [[], []]
+
+
+@pytest.mark.parametrize("name", ["bifs-proto-simple", "bifs-proto-nested",
+                                  "bifs-externproto-simple-lib"])
+def test_protos_exact_both_ways(results, name):
+    _, res = results
+    r = next(r for r in res if r["name"] == name)
+    assert (r["decode"], r["encode"]) == ("ok", "ok"), r
+
+
+def test_proto_structure():
+    from fbacodec.bifs.codec import decode_stream
+    from fbacodec.containers.nhnt import read_nhnt
+    from fbacodec.scene.model import IS
+    st = decode_stream(read_nhnt(SUITE / "bifs-proto-simple"))
+    sr = st.access_units[0].commands[0]
+    (p,) = sr.protos
+    assert p.proto_id == 1 and p.name == "Proto0" and len(p.fields) == 9
+    assert [f.event for f in p.fields] == ["exposedField"] * 9
+    assert p.fields[8].type == "SFNode" and p.fields[1].default == (1.0, 1.0)
+    (body,) = p.body
+    assert body.type == "Transform2D" and body.fields["rotationAngle"] == IS("_field2")
+    inst = sr.root.fields["children"][2]
+    assert inst.proto is p and inst.fields["_field0"] == (-100.0, 0.0)
+    assert inst.fields["_field8"].type == "Rectangle"

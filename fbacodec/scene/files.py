@@ -25,9 +25,8 @@ import copy
 import json
 import os
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 from .bt import read_bt, write_bt
 from ..bifs.codec import decode_stream, encode_stream
@@ -35,10 +34,10 @@ from ..containers.bifsfile import read_bifs_file, write_bifs_file
 from ..containers.nhnt import nhnt_base, nhnt_bytes, parse_nhnt, read_nhnt_triple
 from ..containers.stream import EncodedStream
 from .model import BifsConfig, BifsStream, Node
-from .scenejson import scene_from_json, scene_to_json
+from .scenejson import load_scene_json, scene_to_json
 from ..errors import FbaCodecError, FormatWarning, ParseError
 from ..fileio import write_outputs
-from .stats import bifs_stats, format_bifs_stats
+from .stats import bifs_stats
 
 __all__ = ["SCENE_EXTENSIONS", "Scene", "scene_kind", "load_scene", "parse_scene",
            "encode_scene", "scene_output_files", "save_scene", "scene_stats", "stats_of_bytes",
@@ -133,18 +132,7 @@ def parse_scene(data: bytes, kind: str, name: str = "<input>", path: str | None 
                 "vrml": doc.vrml}
         return Scene(doc.stream, doc.config, meta)
     if kind == "scene":
-        text = _text(data, name)
-        try:
-            obj = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ParseError(f"not valid JSON: {e.msg}", source=name, line=e.lineno,
-                             column=e.colno) from None
-        except RecursionError:
-            raise ParseError("JSON nested too deep", source=name) from None
-        try:
-            stream, cfg = scene_from_json(obj)
-        except ParseError as e:
-            raise ParseError(e.message, source=name, line=e.line, column=e.column) from None
+        stream, cfg = load_scene_json(_text(data, name), name)
         return Scene(stream, cfg, {"kind": "scene", "source": name, "names": {}})
     if kind in ("bifs", "nhnt"):
         encoded, _ = raw_stream(data, kind, name, path)

@@ -366,8 +366,12 @@ class _Parser:
             if name.kind != "word":
                 continue
             nxt = self.scan(name.end)
-            (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
-                name)
+            # "DEF R ROUTE ..." or GPAC's "INSERT ROUTE DEF R ..." name a route
+            before = text[max(0, i - 40):i].rstrip()
+            after_route = before.endswith("ROUTE") and (len(before) == 5 or
+                                                        before[-6] in _TOKEN_BOUNDARY)
+            is_route = (nxt.kind == "word" and nxt.text == "ROUTE") or after_route
+            (route_names if is_route else node_names).append(name)
             if name.text not in distinct:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
@@ -825,7 +829,7 @@ class _Parser:
         self.expect_punct("]", "closing the index")
         return v
 
-    def route_statement(self) -> Route:
+    def route_statement(self, route_done: bool = False) -> Route:
         rid = name = None
         if self.is_word("DEF"):
             self.next()
@@ -841,7 +845,8 @@ class _Parser:
             m = _AUTO_ROUTE.match(name)
             if m and int(m.group(1)) + 1 == rid:
                 name = None
-        self.expect_keyword("ROUTE")
+        if not route_done:
+            self.expect_keyword("ROUTE")
         out_node, out_field = self.route_end("eventOut")
         self.expect_keyword("TO")
         in_node, in_field = self.route_end("eventIn")
@@ -990,15 +995,29 @@ class _Parser:
         self.next()
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
-            proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
-                                 if self.is_punct("[") else
-                                 [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
+            a, b, c = self.peek(), self.peek(1), self.peek(2)
+            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
+                    and not c.text and a.end == b.pos and b.end == c.pos:
+                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
+                # empty strings
+                self.next()
+                self.next()
+                self.next()
+                w = b.text
+                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
+                                     if w[:3].lower() == "od:" else w]
+            else:
+                proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
+                                     if self.is_punct("[") else
+                                     [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
             del fd
             self.protos[proto.name] = proto
             return proto
-        self.protos[proto.name] = proto          # instances may appear in its own body? no:
+        # the name is bound after the body: inside it, the name is still an earlier PROTO's
+        # (GPAC's dumps name several PROTOs "Proto0": bifs-proto-multiple_dec.bt)
         self.expect_punct("{", f"opening the body of PROTO {nt_.text}")
         pending, self.pending_routes = self.pending_routes, []
+        outer_deferred, self.deferred_buffers = self.deferred_buffers, []
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
                  getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
@@ -1020,12 +1039,16 @@ class _Parser:
                     proto.body.append(self.sf_node("SFWorldNode", f"PROTO {nt_.text}",
                                                    allow_null=False))
             self.next()
+            # buffers that name the body's later nodes/routes: read in the body's scope
+            self.parse_deferred_buffers()
             proto.routes = self.pending_routes
         finally:
+            self.deferred_buffers = outer_deferred
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
              self.proto_route_ids) = outer
+        self.protos[proto.name] = proto
         return proto
 
     def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:
@@ -1223,6 +1246,10 @@ class _Parser:
                                                                           f"{fd.name}")))
 
     def insert(self, cmds: list, append: bool) -> None:
+        if not append and self.is_word("ROUTE") and self.is_word("DEF", 1):
+            self.next()                 # GPAC's "INSERT ROUTE DEF name a.b TO c.d"
+            cmds.append(RouteInsert(self.route_statement(route_done=True)))
+            return
         if not append and (self.is_word("ROUTE") or (self.is_word("DEF") and
                                                       self.is_word("ROUTE", 2))):
             cmds.append(RouteInsert(self.route_statement()))

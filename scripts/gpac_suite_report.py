@@ -9,8 +9,9 @@ For every scene ``X`` of the suite's ``manifest.json``:
   the same times; floats within GPAC's printed precision (6 significant digits).  Scenes without
   ``X_dec.bt`` are not checkable.
 * **encode**: ``X.bt`` is encoded and compared byte for byte with ``X.media`` (every AU, its
-  CTS) and ``X.info`` (the BIFSConfig); first plainly, then with ``gpac_compat`` where the plain
-  encoding differs.  ``bifs-all`` and ``bifs_subs`` are not checkable (their bytes need media
+  CTS) and ``X.info`` (the BIFSConfig); first plainly, then, where the plain encoding differs,
+  read with MP4Box's node numbering (``read_bt(mp4box_ids=True)``) and encoded with
+  ``gpac_compat``.  ``bifs-all`` and ``bifs_subs`` are not checkable (their bytes need media
   files that are not included).
 
 Every scene ends in one of: exact / identical, differs (the first difference), refused (an
@@ -128,7 +129,9 @@ def check_encode(name: str, suite: Path = SUITE):
         if d is None:
             return True, "plain"
         try:
-            d2 = first_difference(encode_scene(doc.stream, doc.config, gpac_compat=True), ref)
+            # GPAC compatibility: MP4Box's node numbering of the source and its encoder quirks
+            doc2 = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt", mp4box_ids=True)
+            d2 = first_difference(encode_scene(doc2.stream, doc2.config, gpac_compat=True), ref)
         except FbaCodecError:
             d2 = d
         return d2 is None, ("gpac_compat" if d2 is None else d)

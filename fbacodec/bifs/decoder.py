@@ -375,7 +375,7 @@ class BifsDecoder:
                 nb = r.read(5, "route count bits")
                 cpos = r.pos
                 count = r.read(nb, "route count")
-                self._check_count(r, count, 1 + 4 * max(1, self.config.node_id_bits), cpos)
+                self._check_count(r, count, 1 + 2 * max(1, self.config.node_id_bits), cpos)
                 routes = [self._route(r) for _ in range(count)]
         return routes
 

@@ -159,8 +159,11 @@ class _Tok:
 # --- ID assignment ---------------------------------------------------------------------------
 
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err) -> tuple[dict[str, int], dict[str, int]]:
-    """DEF name -> ID for nodes and for routes (see the module docstring)."""
+                err, mp4box_ids: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+    """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box_ids``:
+    MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
+    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
+    (IDs given so far) + 1."""
     fixed = {}
     for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
@@ -181,6 +184,19 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
         for t in names:
             if t.text in fixed:
                 take(t.text, fixed[t.text], t, pragma=True)
+        if mp4box_ids and auto is _AUTO_NODE:
+            for t in names:
+                if t.text in out:
+                    continue
+                m = auto.match(t.text)
+                if m and int(m.group(1)) >= 1 and int(m.group(1)) + 1 not in taken:
+                    take(t.text, int(m.group(1)) + 1, t)
+                    continue
+                num = len(out) + 1
+                while num in taken:
+                    num += 1
+                take(t.text, num, t)
+            return out
         for t in names:
             m = auto.match(t.text)
             if t.text not in out and m:
@@ -223,7 +239,9 @@ _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "
 
 
 class _Parser:
-    def __init__(self, text: str, source: str, limits: Limits | None = None):
+    def __init__(self, text: str, source: str, limits: Limits | None = None,
+                 mp4box_ids: bool = False):
+        self.mp4box_ids = mp4box_ids
         self.source = source
         self.text = text
         self.n = len(text)
@@ -376,7 +394,8 @@ class _Parser:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
-        return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok))
+        return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
+                           self.mp4box_ids)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -1405,13 +1424,16 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
     return cfg
 
 
-def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None) -> BtDocument:
+def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
+            mp4box_ids: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
     beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
     limits = resolve(limits)
     if text.startswith("\ufeff"):
         text = text[1:]
-    p = _Parser(text, source, limits)
+    # mp4box_ids: number DEF'd nodes as MP4Box's loader does (for byte-exact encoding of
+    # sources; the default reads GPAC's dumps, N<k> = ID k+1, back to their bitstream IDs)
+    p = _Parser(text, source, limits, mp4box_ids)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
 MIN_DECODED = 151
-MIN_ENCODED = 154
+MIN_ENCODED = 157
 
 
 def _report():
@@ -139,3 +139,26 @@ def test_proto_structure():
     inst = sr.root.fields["children"][2]
     assert inst.proto is p and inst.fields["_field0"] == (-100.0, 0.0)
     assert inst.fields["_field8"].type == "Rectangle"
+
+
+def test_mp4box_node_numbering():
+    """MP4Box's BT loader: N<k> (k >= 1) takes ID k+1 if free, N0 and other names the first
+    free ID from (IDs given so far) + 1 (suite: bifs-interpolation-timesensor-enabled names
+    N3, N2, N0, N4 and its dump shows them as IDs 4, 3, 5, 6); the default reading keeps
+    N<k> = ID k+1 for GPAC's dumps."""
+    from fbacodec.scene.bt import read_bt
+    text = (SUITE / "bifs-interpolation-timesensor-enabled.bt").read_text("utf-8")
+    gp = read_bt(text, mp4box_ids=True).names
+    assert {k: gp[k] for k in ("N3", "N2", "N0", "N4")} == {"N3": 4, "N2": 3, "N0": 5, "N4": 6}
+    plain = read_bt(text).names
+    assert {k: plain[k] for k in ("N3", "N2", "N0", "N4")} == {"N3": 4, "N2": 3, "N0": 1,
+                                                              "N4": 5}
+    # and the numbering is what makes the bytes MP4Box's
+    _, res = results_for("bifs-interpolation-timesensor-enabled")
+    assert res == ("ok", "gpac_compat")
+
+
+def results_for(name):
+    rep = _report()
+    r = rep.check_scene({"name": name}, SUITE)
+    return r["decode"], (r["encode"], r["encode_detail"])

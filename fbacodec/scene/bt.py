@@ -961,6 +961,16 @@ class _Parser:
             stream.access_units.append(AccessUnit(
                 0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)
+        # MP4Box makes one access unit of the commands of one time: an "AT 0" block after the
+        # scene joins the scene's AU (suite: bifs-2D-viewport-simple)
+        merged: list[AccessUnit] = []
+        for au in stream.access_units:
+            if merged and merged[-1].time == au.time:
+                merged[-1].commands.extend(au.commands)
+                merged[-1].is_rap = merged[-1].is_rap or au.is_rap
+            else:
+                merged.append(au)
+        stream.access_units[:] = merged
         doc.names = dict(self.node_ids)
         doc.route_names = dict(self.route_ids)
         max_id = max(self.node_ids.values(), default=0)
@@ -1424,6 +1434,28 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
     return cfg
 
 
+def _drop_if0(text: str) -> str:
+    """GPAC's BT preprocessor: ``#if 0`` ... ``#endif`` lines are left out (blanked, so that
+    line numbers stay).  Other ``#`` lines are comments anyway."""
+    out = []
+    depth = 0
+    for line in text.split("\n"):
+        t = line.strip()
+        if depth:
+            if t.startswith("#if"):
+                depth += 1
+            elif t.startswith("#endif"):
+                depth -= 1
+            out.append("")
+            continue
+        if re.match(r"#if\s+0\b", t):
+            depth = 1
+            out.append("")
+            continue
+        out.append(line)
+    return "\n".join(out)
+
+
 def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
             mp4box_ids: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
@@ -1433,6 +1465,8 @@ def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
         text = text[1:]
     # mp4box_ids: number DEF'd nodes as MP4Box's loader does (for byte-exact encoding of
     # sources; the default reads GPAC's dumps, N<k> = ID k+1, back to their bitstream IDs)
+    if "#if" in text:
+        text = _drop_if0(text)
     p = _Parser(text, source, limits, mp4box_ids)
     p.vrml = text.lstrip().startswith("#VRML")
     try:

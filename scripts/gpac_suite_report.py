@@ -10,7 +10,7 @@ For every scene ``X`` of the suite's ``manifest.json``:
   ``X_dec.bt`` are not checkable.
 * **encode**: ``X.bt`` is encoded and compared byte for byte with ``X.media`` (every AU, its
   CTS) and ``X.info`` (the BIFSConfig); first plainly, then, where the plain encoding differs,
-  read with MP4Box's node numbering (``read_bt(mp4box_ids=True)``) and encoded with
+  read with MP4Box's node numbering (``read_bt(mp4box=True)``) and encoded with
   ``gpac_compat``.  ``bifs-all`` and ``bifs_subs`` are not checkable (their bytes need media
   files that are not included).
 
@@ -130,7 +130,7 @@ def check_encode(name: str, suite: Path = SUITE):
             return True, "plain"
         try:
             # GPAC compatibility: MP4Box's node numbering of the source and its encoder quirks
-            doc2 = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt", mp4box_ids=True)
+            doc2 = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt", mp4box=True)
             d2 = first_difference(encode_scene(doc2.stream, doc2.config, gpac_compat=True), ref)
         except FbaCodecError:
             d2 = d

@@ -159,8 +159,8 @@ class _Tok:
 # --- ID assignment ---------------------------------------------------------------------------
 
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err, mp4box_ids: bool = False) -> tuple[dict[str, int], dict[str, int]]:
-    """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box_ids``:
+                err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+    """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
     MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
     k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
     (IDs given so far) + 1."""
@@ -184,7 +184,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
         for t in names:
             if t.text in fixed:
                 take(t.text, fixed[t.text], t, pragma=True)
-        if mp4box_ids and auto is _AUTO_NODE:
+        if mp4box and auto is _AUTO_NODE:
             for t in names:
                 if t.text in out:
                     continue
@@ -240,8 +240,8 @@ _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "
 
 class _Parser:
     def __init__(self, text: str, source: str, limits: Limits | None = None,
-                 mp4box_ids: bool = False):
-        self.mp4box_ids = mp4box_ids
+                 mp4box: bool = False):
+        self.mp4box = mp4box
         self.source = source
         self.text = text
         self.n = len(text)
@@ -395,7 +395,7 @@ class _Parser:
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
         return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
-                           self.mp4box_ids)
+                           self.mp4box)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -501,7 +501,9 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a string ({what})")
             self.next()
-            return t.text
+            # MP4Box's loader skips the blanks after an opening quote (suite:
+            # bifs-2D-interactivity-touchsensor-move_over, " Mouse has " -> "Mouse has ")
+            return t.text.lstrip(" \t") if self.mp4box else t.text
         if ftype == "SFURL":
             t = self.peek()
             if t.kind == "num":
@@ -1457,17 +1459,18 @@ def _drop_if0(text: str) -> str:
 
 
 def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
-            mp4box_ids: bool = False) -> BtDocument:
+            mp4box: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
     beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
     limits = resolve(limits)
     if text.startswith("\ufeff"):
         text = text[1:]
-    # mp4box_ids: number DEF'd nodes as MP4Box's loader does (for byte-exact encoding of
-    # sources; the default reads GPAC's dumps, N<k> = ID k+1, back to their bitstream IDs)
+    # mp4box: read as MP4Box's loader does (its node numbering, blanks after an opening quote
+    # dropped), for byte-exact encoding of sources; the default reads GPAC's dumps, N<k> =
+    # ID k+1, back to their bitstream IDs, and keeps every string as written
     if "#if" in text:
         text = _drop_if0(text)
-    p = _Parser(text, source, limits, mp4box_ids)
+    p = _Parser(text, source, limits, mp4box)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
 MIN_DECODED = 152
-MIN_ENCODED = 159
+MIN_ENCODED = 160
 
 
 def _report():
@@ -148,7 +148,7 @@ def test_mp4box_node_numbering():
     N<k> = ID k+1 for GPAC's dumps."""
     from fbacodec.scene.bt import read_bt
     text = (SUITE / "bifs-interpolation-timesensor-enabled.bt").read_text("utf-8")
-    gp = read_bt(text, mp4box_ids=True).names
+    gp = read_bt(text, mp4box=True).names
     assert {k: gp[k] for k in ("N3", "N2", "N0", "N4")} == {"N3": 4, "N2": 3, "N0": 5, "N4": 6}
     plain = read_bt(text).names
     assert {k: plain[k] for k in ("N3", "N2", "N0", "N4")} == {"N3": 4, "N2": 3, "N0": 1,

@@ -1109,6 +1109,11 @@ class _Parser:
                           f"other object "
                           f"descriptor commands belong to the OD stream; skipped",
                           FormatWarning, stacklevel=4)
+        # up to its bracketed list: "REMOVE ESD FROM 10 [20]", "UPDATE OD [ ... ]"
+        for _ in range(4):
+            if self.is_punct("["):
+                break
+            self.next()
         self.skip_balanced()
 
     def skip_balanced(self) -> None:
@@ -1149,6 +1154,10 @@ class _Parser:
         while not self.is_punct("}"):
             if self.peek().kind == "eof":
                 raise self.expected("'}' closing the AT block")
+            if skipped and not cmds and (self.is_word("RAP") or self.is_word("AT")):
+                # GPAC's dumps leave a block of OD commands unclosed before the next block
+                self.od_only_block = True
+                return AccessUnit(time, cmds, rap)
             self.scope = set()
             n = len(cmds)
             self.command(cmds)

@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 152
-MIN_ENCODED = 160
+MIN_DECODED = 155
+MIN_ENCODED = 161
 
 
 def _report():

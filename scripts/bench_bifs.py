@@ -102,12 +102,11 @@ def _best(fn, repeat: int):
 
 
 def bench_variant(name: str, stream, repeat: int, **opts) -> dict:
-    enc_s, (dsi, oti, aus) = _best(lambda: encode_stream(stream, **opts), repeat)
-    items = [(au.time, data, au.is_rap) for au, data in zip(stream.access_units, aus)]
-    dec_s, _ = _best(lambda: decode_stream(EncodedStream.of(oti, dsi, items, stream.timescale)), repeat)
-    data = write_bifs_file(EncodedStream.of(oti, dsi, items, stream.timescale))
+    enc_s, es = _best(lambda: encode_stream(stream, **opts), repeat)
+    dec_s, _ = _best(lambda: decode_stream(es), repeat)
+    data = write_bifs_file(es)
     return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 3),
-            "decode_s": round(dec_s, 3), "oti": oti,
+            "decode_s": round(dec_s, 3), "oti": es.oti,
             "gzip9_bytes": len(gzip.compress(data, 9)),
             "xz9e_bytes": len(lzma.compress(data, preset=9 | lzma.PRESET_EXTREME))}
 
@@ -129,6 +128,31 @@ def _scene_facts(stream) -> dict:
             "feature_points": len(fdp.fields["featurePointsCoord"].fields["point"]),
             "face_def_tables": len(meshes), "face_def_mesh_vertex_entries": entries,
             "face_def_mesh_displacements": disp}
+
+
+SUITE_SCENE = "bifs-2D-positioning-clipper2D"     # 19 node types, 2D and 3D, ROUTEs
+
+
+def bench_suite_scene(repeat: int, name: str = SUITE_SCENE) -> dict | None:
+    """A GPAC suite scene with many node types (issue 9): its .bt encoded and its AUs decoded,
+    best of ``repeat``; None without ../shared."""
+    suite = ROOT.parent / "shared" / "vectors" / "gpac-suite"
+    path = suite / f"{name}.bt"
+    if not path.is_file():
+        return None
+    import warnings
+    from fbacodec.bifs.config import iter_scene_nodes
+    from fbacodec.scene.bt import read_bt
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = read_bt(path.read_text("utf-8"), str(path))
+        enc_s, es = _best(lambda: encode_stream(doc.stream), repeat)
+        dec_s, dec = _best(lambda: decode_stream(es), repeat)
+    nodes = [n for au in dec.access_units for c in au.commands
+             for n in iter_scene_nodes(getattr(c, "root", None))]
+    return {"scene": name, "nodes": len(nodes), "node_types": len({n.type for n in nodes}),
+            "bytes": sum(len(x.data) for x in es.samples), "encode_s": round(enc_s, 4),
+            "decode_s": round(dec_s, 4)}
 
 
 def run(n: int, repeat: int) -> dict:
@@ -162,6 +186,7 @@ def run(n: int, repeat: int) -> dict:
     worst_enc = max(r["encode_s"] for r in rows)
     worst_dec = max(r["decode_s"] for r in rows)
     return {"scene": f"synthetic_face({n})", "facts": _scene_facts(plain), "repeat": repeat,
+            "suite_scene": bench_suite_scene(repeat),
             "bifs": rows, "references": refs, "predictive_savings": savings,
             "predictive_saved_bits": pmf.get("saved_bits"),
             "quantised_predictive_shares": {k: round(v, 4) for k, v in shares.items()},
@@ -199,6 +224,11 @@ def format_table(res: dict) -> str:
                      f"{v['plain_bits'] // 8:>9,} -> {v['bits'] // 8:>9,} bytes")
     lines.append("largest raw arrays: " + ", ".join(f"{k} {v:,}" for k, v in
                                                     res["largest_arrays"].items()))
+    ss = res.get("suite_scene")
+    if ss:
+        lines.append(f"GPAC suite scene {ss['scene']}: {ss['nodes']} nodes of "
+                     f"{ss['node_types']} types, {ss['bytes']:,} bytes; encode "
+                     f"{1000 * ss['encode_s']:.1f} ms, decode {1000 * ss['decode_s']:.1f} ms")
     ok = res["encode_target_met"] and res["decode_target_met"]
     lines.append(f"target: encode and decode each under {res['target_s']:g} s: "
                  f"{'met' if ok else 'NOT met'}")

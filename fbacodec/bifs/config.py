@@ -124,9 +124,14 @@ def iter_scene_nodes(node: Node | None, out: list | None = None, seen: set | Non
             if isinstance(v, Node):
                 stack.append(v)
             elif isinstance(v, (list, tuple)):
-                stack.extend(x for x in reversed(v) if isinstance(x, Node))
-                for x in v:                     # a command buffer: the nodes of its commands
-                    if not isinstance(x, Node) and hasattr(x, "__dataclass_fields__"):
+                if not v:
+                    continue
+                first = v[0]
+                if isinstance(first, Node) or first is None:
+                    stack.extend(x for x in reversed(v) if isinstance(x, Node))
+                elif hasattr(first, "__dataclass_fields__"):
+                    # a command buffer (a list of commands): the nodes of its commands
+                    for x in v:
                         stack.extend(_command_nodes(x))
     return out
 

@@ -108,12 +108,9 @@ class BifsEncoder:
         self._last_list_pos = None
         self.pmf_segments = []
         cmds = list(au.commands)
-        self._ahead = {}
+        self._ahead = None               # the AU's nodes by ID, built when a buffer needs it
+        self._au_cmds = cmds
         self._buffer_depth = 0
-        for c in cmds:
-            for n in _command_nodes(c):
-                if n.node_id is not None:
-                    self._ahead.setdefault(n.node_id, n)
         if not cmds:
             raise EncodeError("an access unit needs at least one command")
         i = 0
@@ -162,11 +159,20 @@ class BifsEncoder:
         node = self.s.nodes.get(nid)
         if node is None:
             # a command buffer may name a node DEF'd later in the AU (docs/bifs-nodes.md)
-            node = self._ahead.get(nid) if self._buffer_depth else None
+            node = self._ahead_nodes().get(nid) if self._buffer_depth else None
         if node is None:
             raise EncodeError(f"{what}: node ID {nid} is not defined in the stream so far")
         self._write_id(w, nid, what)
         return node
+
+    def _ahead_nodes(self) -> dict:
+        if self._ahead is None:
+            self._ahead = {}
+            for c in self._au_cmds:
+                for n in _command_nodes(c):
+                    if n.node_id is not None:
+                        self._ahead.setdefault(n.node_id, n)
+        return self._ahead
 
     def _write_id(self, w: BitWriter, nid: int, what: str):
         nb = self.config.node_id_bits

@@ -20,7 +20,7 @@ from hypothesis import given, settings, strategies as st
 from conftest import needs_gpac, needs_gpac_suite
 from paths import GPAC, GPAC_SUITE
 
-from fbacodec.containers.bifsfile import read_nhnt
+from fbacodec.containers.nhnt import read_nhnt
 from fbacodec.containers.mp4 import TrackSpec, read_mp4, write_mp4
 from fbacodec.containers.mp4.boxes import parse_boxes
 from fbacodec.containers.mp4.descriptors import (InitialObjectDescriptor, descriptor,
@@ -35,8 +35,8 @@ VECTORS = ["fba_body", "fba_face_noqp", "fba_face_def", "fba_face_qp", "qp_norma
 
 
 def _nhnt_stream(base) -> EncodedStream:
-    oti, dsi, ts, aus = read_nhnt(base)
-    return EncodedStream.of(oti, dsi, aus, ts)
+    s = read_nhnt(str(base) + ".nhnt")
+    return EncodedStream(s.oti, s.dsi, s.timescale, tuple(s.samples))
 
 
 # --- byte-exact MP4Box layout -----------------------------------------------------------
@@ -57,10 +57,9 @@ def test_vector_rebuilt_from_bt_byte_for_byte(name):
     data = (GPAC / f"{name}.mp4").read_bytes()
     src = "fba_face_noqp" if name == "fba_face_def" else name
     stream, cfg, meta = load_scene(GPAC / f"{src}.bt")
-    oti, dsi, ts, aus = encode_scene(stream, cfg, gpac_compat=True,
-                                     use_names=name == "fba_face_def")
+    encoded = encode_scene(stream, cfg, gpac_compat=True, use_names=name == "fba_face_def")
     other = read_mp4(data).creation_time + 12345
-    out = scene_mp4(EncodedStream.of(oti, dsi, aus, ts), creation_time=other,
+    out = scene_mp4(encoded, creation_time=other,
                     **iod_from_bt(meta["iod"]))
     assert len(out) == len(data)
     # times aside: creation and modification of mvhd, tkhd and mdhd are the only differences
@@ -199,12 +198,12 @@ def test_mp4_decodes_to_the_same_scene_as_its_nhnt_triple():
     for folder, name in _scene_pairs():
         nh = _nhnt_stream(folder / name)
         try:
-            a = decode_stream(nh.dsi, nh.oti, nh.samples, timescale=nh.timescale)
+            a = decode_stream(nh)
         except FbaCodecError:
             refused += 1
             continue
         tr = scene_tracks((folder / f"{name}.mp4").read_bytes()).scene.stream
-        b = decode_stream(tr.dsi, tr.oti, tr.samples, timescale=tr.timescale)
+        b = decode_stream(tr)
         assert diff(a, b) is None, name
         decoded += 1
     print(f"\nMP4 vs NHNT: {decoded} scenes decode identically, {refused} refused by the "

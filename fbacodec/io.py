@@ -289,3 +289,5 @@ for _f in (
            _dump_scene("nhnt")),
 ):
     register(_f)
+
+from .containers.mp4 import format as _mp4_format  # noqa: E402,F401  registers "mp4"

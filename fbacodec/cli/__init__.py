@@ -19,6 +19,7 @@ from .. import __version__
 from .commands import decode, encode, stats
 from .common import CONTEXT, CliError
 from .demo import demo
+from .info import info
 
 __all__ = ["cli", "main", "CliError"]
 
@@ -56,3 +57,4 @@ cli.add_command(decode)
 cli.add_command(stats)
 cli.add_command(demo)
 # commands of other domains register here, one line each
+cli.add_command(info)

@@ -12,18 +12,27 @@ from pathlib import Path
 import click
 
 from ..io import SCENE
-from . import animation, scene
+from . import animation, mp4, scene
 from .common import (CONTEXT, GroupedCommand, check_output, echo_json, input_format_option,
                      read_input, refuse_options, reporting)
 
 ANIMATION_IN = "Animation input options (.fap / .bap / frames JSON -> .fba)"
-SCENE_IN = "Scene input options (.bt / .wrl / scene JSON / .bifs / .nhnt)"
+SCENE_IN = "Scene input options (.bt / .wrl / scene JSON / .bifs / .nhnt / .mp4)"
+MP4_OUT = "Scene + animation options (MODEL --animation FRAMES -o .mp4 / .nhnt / .bifs)"
 FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 
 
 @click.command(context_settings=CONTEXT, cls=GroupedCommand, groups={
-    ANIMATION_IN: animation.ENCODE_OPTIONS, SCENE_IN: scene.ENCODE_OPTIONS})
+    ANIMATION_IN: animation.ENCODE_OPTIONS, SCENE_IN: scene.ENCODE_OPTIONS,
+    MP4_OUT: mp4.ANIMATION_OPTIONS})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
+@click.option("--animation", "animation_paths", multiple=True, metavar="FRAMES",
+              help="Frames (.fap, .bap, frames JSON or .fba; twice for face and body) to "
+                   "animate the scene INPUT's Face/Body nodes with, in the same file (the "
+                   "animation options above apply to them).")
+@click.option("--carriage", type=click.Choice(mp4.CARRIAGES), default=None,
+              help="How the frames travel beside the scene: bifs-anim (the default, the only "
+                   "one written): a BIFS-Anim stream.")
 @click.option("-o", "--output", metavar="FILE",
               help="Output ('-' = stdout): .fba for animation; .bifs, .nhnt, .json or .bt for a "
                    "scene. Default: the first INPUT with extension .fba (animation) or .bifs "
@@ -66,7 +75,7 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")
 @input_format_option()
 @click.pass_context
-def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
+def encode(ctx, inputs, output, animation_paths, carriage, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
            no_skip, bap_steps, plane_start_codes, use_names, predictive, gpac_compat, gpac_pad,
            as_json, verbose, input_format):
     """Encode animation frames into an FBA stream, or a scene into a BIFS stream.
@@ -105,8 +114,31 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
                 raise click.UsageError("give -o/--output when the input is stdin")
             output = str(Path(paths[0]).with_suffix(".bifs" if is_scene else ".fba"))
             check_output(output, paths)
+        if not is_scene:
+            refuse_options(ctx, mp4.ANIMATION_OPTIONS, "animation frames (they are the "
+                                                       "--animation of a scene INPUT)")
+        if is_scene and mp4.wants_mp4_encode(output, animation_paths):
+            if len(ins) > 1:
+                raise click.UsageError("a scene is encoded on its own (one INPUT); its frames "
+                                       "go in --animation")
+            if not animation_paths:
+                refuse_options(ctx, animation.ENCODE_OPTIONS, "a scene without --animation")
+            refuse_options(ctx, ("bap_path",), "a scene (give the body as a second "
+                                               "--animation)")
+            report = mp4.encode(ins[0], output, animation_paths, carriage=carriage,
+                                fba_options=dict(fap_quant=fap_quant, bap_quant=bap_quant,
+                                                 intra_period=intra_period, kbps=kbps,
+                                                 ranges=ranges, skip=not no_skip,
+                                                 bap_step_table=bap_steps),
+                                use_names=use_names, predictive=predictive,
+                                gpac_compat=gpac_compat, gpac_pad=gpac_pad)
+            if as_json:
+                echo_json(report)
+            elif verbose:
+                click.echo(f"fbacodec: wrote {', '.join(report['output'])}", err=True)
+            return
         if is_scene:
-            refuse_options(ctx, animation.ENCODE_OPTIONS, "a scene")
+            refuse_options(ctx, animation.ENCODE_OPTIONS + ("carriage",), "a scene")
             if len(ins) > 1:
                 raise click.UsageError("a scene is encoded on its own (one INPUT)")
             report = scene.encode(ins[0], output, use_names=use_names, predictive=predictive,
@@ -124,8 +156,8 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
 
 
 @click.command(context_settings=CONTEXT, cls=GroupedCommand, groups={
-    FBA_IN: animation.DECODE_OPTIONS, "Scene options (.bifs / .nhnt -> .json / .bt)":
-    ("gpac_compat",)})
+    FBA_IN: animation.DECODE_OPTIONS, "Scene options (.bifs / .nhnt / .mp4 -> .json / .bt)":
+    ("gpac_compat",), "MP4 options (.mp4 -> frames)": ("frames",)})
 @click.argument("input", metavar="INPUT")
 @click.option("-o", "--output", required=True, metavar="FILE",
               help="Output file: .fap, .bap or .json for an FBA stream, .json or .bt for a scene "
@@ -151,10 +183,13 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
                                       "signalled in the stream).")
 @click.option("--gpac-compat", is_flag=True,
               help="Decode as GPAC does where it deviates (bifs.md).")
+@click.option("--frames", is_flag=True,
+              help="MP4: decode the animation track to frames (.json = frames JSON); without "
+                   "it .json/.bt get the scene (.fap/.bap always get the frames).")
 @input_format_option()
 @click.pass_context
 def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, bap_steps,
-           gpac_compat, input_format):
+           gpac_compat, frames, input_format):
     """Decode an FBA stream into animation frames, or a BIFS stream into a scene.
 
     The output format comes from the extension of -o (.fap, .bap, .json; .json or .bt for a
@@ -178,6 +213,13 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
             if extra is not None:
                 check_output(extra, [input])
         inp = read_input(input, input_format, default="fba")
+        if inp.kind == "mp4":
+            refuse_options(ctx, ("strict",), "an MP4 file")
+            mp4.decode(inp, output, fmt, frames=frames, gpac_compat=gpac_compat,
+                       dialect=dialect, bap_out=bap_out, fap_out=fap_out,
+                       bap_dialect=bap_dialect, bap_steps=bap_steps)
+            return
+        refuse_options(ctx, ("frames",), f"{inp.format.description} (MP4 files only)")
         if inp.format.domain == SCENE:
             refuse_options(ctx, ("bap_out", "fap_out", "bap_dialect", "strict", "bap_steps"),
                            "a scene")
@@ -197,8 +239,9 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
                    "groupings that each sum to it (FBA: by_kind, by_plane_type, by_stream, "
                    "by_group; scenes: by_part, by_node_type, by_field, ...).")
 @click.option("--plot", "plot_path", metavar="FILE.png",
-              help="Also draw bits per frame over time (intra planes marked) as PNG "
-                   "(FBA streams).")
+              help="Also draw a PNG: FBA: bits per frame over time (intra planes marked) and "
+                   "per FAP/BAP group; scene: bits per node type and field; MP4: per track, "
+                   "and the animation's bits per frame and group.")
 @click.option("--strict", is_flag=True, help="Decode strictly (see 'decode --help').")
 @input_format_option()
 @click.pass_context
@@ -223,6 +266,10 @@ def stats(ctx, input, as_json, plot_path, strict, input_format):
             if plot_path == "-" and as_json:
                 raise click.UsageError("--json and --plot - both want stdout")
         inp = read_input(input, input_format, default="fba")
+        if inp.kind == "mp4":
+            refuse_options(ctx, ("strict",), "an MP4 file")
+            mp4.stats(inp, as_json=as_json, plot_path=plot_path)
+            return
         if inp.format.domain == SCENE:
             refuse_options(ctx, ("strict",), "a scene")
             scene.stats(inp, as_json=as_json, plot_path=plot_path)

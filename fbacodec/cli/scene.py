@@ -67,12 +67,13 @@ def decode(inp: Input, output: str, fmt: str | None, *, gpac_compat: bool) -> No
 
 def stats(inp: Input, *, as_json: bool, plot_path: str | None) -> None:
     """``fbacodec stats scene.bifs [--json]``."""
-    if plot_path is not None:
-        raise click.UsageError("--plot draws the bits per frame of an FBA stream; it does not "
-                               "apply to a scene yet")
     st = scene_files.stats_of_bytes(inp.data, inp.kind, inp.name, inp.path)
+    if plot_path is not None:
+        from .plot import plot_scene
+        write([(plot_path, plot_scene(st, f"{Path(inp.name).name}: {st['total_bits']} bits, "
+                                          f"bits per node type"))], inputs=_inputs_of(inp))
     if as_json:
         echo_json(st)
-    else:
+    elif plot_path != "-":
         from ..scene.stats import format_bifs_stats
         click.echo(format_bifs_stats(st, inp.name).rstrip("\n"))

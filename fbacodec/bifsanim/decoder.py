@@ -144,9 +144,13 @@ def decode_bifs_anim(stream: EncodedStream, node_kinds: dict[int, str], *,
 
 
 def _same_state(a: PartState, b: PartState) -> bool:
-    return (a.mask == b.mask and a.quant == b.quant and a.steps == b.steps and a.imin == b.imin
-            and a.imax == b.imax and a.pmin == b.pmin and a.pmax == b.pmax and a.prev == b.prev
-            and a.ve_B == b.ve_B and a.ve_prev == b.ve_prev)
+    """The same decoding state for what follows: masked parameters only (unmasked ones are
+    neither coded nor output until an intra frame sets them)."""
+    if a.mask != b.mask or a.quant != b.quant or a.ve_B != b.ve_B or a.ve_prev != b.ve_prev:
+        return False
+    on = [i for i, m in enumerate(a.mask) if m]
+    return all(getattr(a, t)[i] == getattr(b, t)[i] for t in ("steps", "imin", "imax", "pmin",
+                                                              "pmax", "prev") for i in on)
 
 
 def _decode_au(data: bytes, k: int, ids, kinds, states, strict, bap_step_table):

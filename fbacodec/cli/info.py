@@ -125,7 +125,7 @@ def _mp4(data: bytes, name: str) -> dict:
         q = {}
         for nid, kind in dec.kinds.items():
             q[str(nid)] = kind
-        anims.append({"track_id": t.track_id, "nodes": q, "frames": n, "frame_rate": fr,
+        anims.append({"track_id": t.track_id, "animated_nodes": q, "frames": n, "frame_rate": fr,
                       "duration_s": round(n / fr, 6) if fr else None,
                       "access_units": len(dec.frames),
                       "intra_frames": sum(1 for x in dec.frames if x["is_intra"]),
@@ -170,7 +170,8 @@ def _text(d: dict, indent: int = 0) -> list[str]:
     lines = []
     pad = "  " * indent
     for k, v in d.items():
-        if isinstance(v, dict) and v and k != "nodes":
+        if isinstance(v, dict) and v and not (k == "nodes" and all(
+                isinstance(c, int) for c in v.values())):
             lines.append(f"{pad}{k}:")
             lines += _text(v, indent + 1)
         elif isinstance(v, list) and v and isinstance(v[0], dict):
@@ -179,7 +180,8 @@ def _text(d: dict, indent: int = 0) -> list[str]:
                 sub = _text(item, indent + 2)
                 lines.append(f"{pad}  -" + sub[0][len(pad) + 3:] if sub else f"{pad}  -")
                 lines += sub[1:]
-        elif k == "nodes" and isinstance(v, dict):
+        elif k == "nodes" and isinstance(v, dict) and all(isinstance(c, int)
+                                                          for c in v.values()):
             lines.append(f"{pad}{k}: " + (", ".join(f"{t} x{c}" if c > 1 else t
                                                     for t, c in v.items()) or "none"))
         else:

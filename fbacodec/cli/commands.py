@@ -233,7 +233,7 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
 
 
 @click.command(context_settings=CONTEXT)
-@click.argument("input", metavar="INPUT")
+@click.argument("input", metavar="INPUT", required=False)
 @click.option("--json", "as_json", is_flag=True,
               help="Machine-readable statistics on stdout: total_bits (= 8 x file size) and "
                    "groupings that each sum to it (FBA: by_kind, by_plane_type, by_stream, "
@@ -243,9 +243,14 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
                    "per FAP/BAP group; scene: bits per node type and field; MP4: per track, "
                    "and the animation's bits per frame and group.")
 @click.option("--strict", is_flag=True, help="Decode strictly (see 'decode --help').")
+@click.option("--compare", "compare_paths", nargs=2, metavar="A B",
+              help="Set two encodings side by side (size, frames, kbit/s) instead of INPUT; "
+                   "with --source also their reconstruction error.")
+@click.option("--source", "source_path", metavar="FRAMES",
+              help="With --compare: the original frames (.fap, .bap, frames JSON).")
 @input_format_option()
 @click.pass_context
-def stats(ctx, input, as_json, plot_path, strict, input_format):
+def stats(ctx, input, as_json, plot_path, strict, compare_paths, source_path, input_format):
     """Show where the bits of an FBA stream or a BIFS scene go.
 
     FBA: frames, duration, bit-rate, bits per frame (min / median / max over coded planes),
@@ -258,9 +263,21 @@ def stats(ctx, input, as_json, plot_path, strict, input_format):
       fbacodec stats anger.fba
       fbacodec stats anger.fba --json | python3 -m json.tool
       fbacodec stats anger.fba --plot anger-bits.png
-      fbacodec stats face.bifs
+      fbacodec stats face.bifs --plot face-bits.png
+      fbacodec stats scene.mp4 --json
+      fbacodec stats --compare q1.fba q8.mp4 --source anger.fap
     """
     with reporting():
+        if compare_paths:
+            if input is not None:
+                raise click.UsageError("give either INPUT or --compare A B")
+            refuse_options(ctx, ("plot_path", "strict", "input_format"), "--compare")
+            from .compare import compare
+            compare(compare_paths, source_path, as_json)
+            return
+        if input is None:
+            raise click.UsageError("missing INPUT (or --compare A B)")
+        refuse_options(ctx, ("source_path",), "stats without --compare")
         if plot_path is not None:
             check_output(plot_path, [input], "plot")
             if plot_path == "-" and as_json:

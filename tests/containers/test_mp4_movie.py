@@ -317,3 +317,27 @@ def test_bad_inputs(tmp_path):
     # --animation with frames as INPUT, --carriage without a scene
     res = run("encode", ANGER, "--carriage", "bifs-anim", "-o", tmp_path / "z.fba")
     assert res.exit_code == 2 and "--carriage does not apply" in res.stderr
+
+
+@needs_realdata
+def test_stats_compare_fba_and_mp4_side_by_side(tmp_path):
+    bt = tmp_path / "face.bt"
+    save_scene(synthetic_face(100), None, bt)
+    fba, mp4, mp4q = tmp_path / "a.fba", tmp_path / "a.mp4", tmp_path / "q.mp4"
+    assert run("encode", ANGER, "-o", fba, "--fap-quant", "2").exit_code == 0
+    assert run("encode", bt, "--animation", ANGER, "-o", mp4, "--fap-quant", "2").exit_code == 0
+    assert run("encode", bt, "--animation", ANGER, "-o", mp4q, "--fap-quant", "9").exit_code == 0
+    res = run("stats", "--compare", fba, mp4, "--source", ANGER, "--json")
+    assert res.exit_code == 0, res.stderr
+    a, b = json.loads(res.stdout)["compare"]
+    assert (a["kind"], b["kind"], a["frames"], b["frames"]) == ("fba", "mp4", 108, 108)
+    # the same frames, so the same reconstruction error; BIFS-Anim adds its framing
+    assert a["error"] == b["error"] and a["error"]["face"]["max_abs"] > 0
+    assert b["animation_bytes"] > a["bytes"] - 8
+    res = run("stats", "--compare", mp4, mp4q, "--source", ANGER, "--json")
+    lo, hi = json.loads(res.stdout)["compare"]
+    assert hi["kbit_per_s"] < lo["kbit_per_s"]
+    assert hi["error"]["face"]["rms"] > lo["error"]["face"]["rms"]
+    text = run("stats", "--compare", fba, mp4)
+    assert text.exit_code == 0 and "kbit_per_s" in text.stdout
+    assert run("stats", fba, "--source", ANGER).exit_code == 2

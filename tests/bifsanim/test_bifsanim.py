@@ -18,7 +18,7 @@ from conftest import needs_realdata
 from fba_checks import bap_steps, check_track, fap_steps
 from paths import REALDATA
 
-from fbacodec.animation import Animation, BapTrack, FapTrack
+from fbacodec.animation import BapTrack, FapTrack
 from fbacodec.bifsanim import (AnimConfig, AnimNode, anim_config_bytes, decode_bifs_anim,
                                encode_bifs_anim, parse_anim_config, timing_for_rate)
 from fbacodec.containers.stream import EncodedStream, Sample
@@ -27,7 +27,7 @@ from fbacodec.fba import FbaEncoderOptions, decode_fba
 from fbacodec.formats import decode_text
 from fbacodec.formats.bapfile import parse_bap
 from fbacodec.formats.fapfile import parse_fap
-from fbacodec.tables import NUM_BAPS, NUM_FAPS
+from fbacodec.tables import NUM_FAPS
 
 
 def _fap(name):

@@ -202,7 +202,7 @@ def test_stats_plot_writes_a_png(anger_fba, tmp_path):
     res = assert_ok(run("stats", anger_fba, "--plot", png))
     assert "kbit/s" in res.stdout
     w, h = _png_size(png.read_bytes())
-    assert (w, h) == (900, 400)
+    assert (w, h) == (900, 640)      # two panels: bits per frame, bits per FAP/BAP group
 
 
 # --- demo -----------------------------------------------------------------------------------------

@@ -26,7 +26,7 @@ from fbacodec.containers.mp4.boxes import parse_boxes
 from fbacodec.containers.mp4.descriptors import (InitialObjectDescriptor, descriptor,
                                                  parse_es_descriptor, read_descriptor,
                                                  size_bytes)
-from fbacodec.containers.mp4.file import GPAC_SIGNATURE, chunk_samples
+from fbacodec.containers.mp4.file import chunk_samples
 from fbacodec.containers.mp4.scene import iod_from_bt, scene_mp4, scene_tracks
 from fbacodec.containers.stream import EncodedStream, Sample
 from fbacodec.errors import BitstreamError, FbaCodecError

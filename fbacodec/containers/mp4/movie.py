@@ -26,12 +26,10 @@ scene's own config (``pixelMetric = 0`` when nothing says otherwise) is kept.
 from __future__ import annotations
 
 import copy
-import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from ...errors import EncodeError, FbaCodecError
-from ..stream import EncodedStream
+from ...errors import FbaCodecError
 from .file import read_mp4
 from .scene import SceneTracks, iod_from_bt, scene_mp4, scene_tracks
 
@@ -63,7 +61,6 @@ def _walk(node, seen=None):
 
 
 def _scene_nodes(stream):
-    from ...scene.model import SceneReplace
     seen: set = set()
     for au in stream.access_units:
         for c in au.commands:

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 from ...errors import BitstreamError
 from ..stream import EncodedStream, Sample
 from .boxes import mp4_error
-from .descriptors import (ES_ID_REF, InitialObjectDescriptor, ObjectDescriptor, ODCommand,
+from .descriptors import (InitialObjectDescriptor, ObjectDescriptor, ODCommand,
                           OD_UPDATE, parse_od_commands)
-from .file import (GPAC_SIGNATURE, OD_HANDLER_NAME, SCENE_HANDLER_NAME, Mp4File, Mp4Track,
+from .file import (GPAC_SIGNATURE, OD_HANDLER_NAME, Mp4File, Mp4Track,
                    TrackSpec, read_mp4, write_mp4)
 
 __all__ = ["SceneTracks", "scene_tracks", "is_command_config", "scene_mp4", "iod_from_bt",

@@ -56,6 +56,12 @@ def encode(inp: Input, output: str, animation_paths, *, carriage: str | None, fb
                                                                         "active"))
                      if animation_paths else (None, []))
     scene = inp.format.load(inp, gpac_compat=gpac_compat)
+    movie = scene.meta.get("movie")
+    if movie is not None and movie.animations and not animation_paths:
+        import warnings
+        from ..errors import FormatWarning
+        warnings.warn(f"{inp.name}: its animation track is not carried over (only the scene is "
+                      f"re-encoded; give --animation to add frames)", FormatWarning)
     files, report = animated_scene_files(
         scene, anim, output, fba_options=FbaEncoderOptions(**fba_options), use_names=use_names,
         predictive=predictive, gpac_compat=gpac_compat, gpac_pad=gpac_pad)

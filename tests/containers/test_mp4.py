@@ -117,7 +117,8 @@ def test_write_read_round_trip(items, timescale):
     # stss present iff some sample is not a RAP; constant-size stsz iff all sizes are equal
     stbl = f.track(1).box.find("mdia", "minf", "stbl")
     assert (stbl.find("stss") is None) == all(x.is_rap for x in samples)
-    assert f.duration == samples[-1].time * 600 // timescale or f.duration == 6 * 600 // 25
+    # mvhd duration: the longest track in movie ticks (the anim's last frame is at 6/25 s)
+    assert f.duration == max(samples[-1].time * 600 // timescale, 6 * 600 // 25)
 
 
 @given(st.integers(0, 2 ** 28 - 1))

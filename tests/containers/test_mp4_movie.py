@@ -341,3 +341,19 @@ def test_stats_compare_fba_and_mp4_side_by_side(tmp_path):
     text = run("stats", "--compare", fba, mp4)
     assert text.exit_code == 0 and "kbit_per_s" in text.stdout
     assert run("stats", fba, "--source", ANGER).exit_code == 2
+
+
+@needs_realdata
+def test_cli_body_model_with_bap_frames(tmp_path):
+    body_bt = tmp_path / "body.bt"
+    save_scene(synthetic_body(), None, body_bt)
+    mp4 = tmp_path / "body.mp4"
+    res = run("encode", body_bt, "--animation", SAD, "--bap-quant", "2", "-o", mp4)
+    assert res.exit_code == 0, res.stderr
+    assert run("decode", mp4, "-o", tmp_path / "b.bap").exit_code == 0
+    from fbacodec.formats import read_bap
+    src = parse_bap(decode_text(SAD.read_bytes()), "sad")
+    check_track(src, read_bap(tmp_path / "b.bap"), bap_steps(2))
+    # a face file asked of a body-only stream: one clear error, no output
+    assert_bad(run("decode", mp4, "-o", tmp_path / "b.fap"), tmp_path / "b.fap",
+               contains="no face")

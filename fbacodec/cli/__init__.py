@@ -20,6 +20,7 @@ from .commands import decode, encode, stats
 from .common import CONTEXT, CliError
 from .demo import demo
 from .info import info
+from .limit_options import limit_options
 
 __all__ = ["cli", "main", "CliError"]
 
@@ -27,6 +28,7 @@ __all__ = ["cli", "main", "CliError"]
 @click.group(context_settings=CONTEXT)
 @click.version_option(__version__, "-V", "--version", prog_name="fbacodec",
                       message=f"%(prog)s, version %(version)s ({native.implementation()})")
+@limit_options
 def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.
 

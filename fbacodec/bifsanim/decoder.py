@@ -34,9 +34,7 @@ from ..fba.syntax import BAP_LAYOUT, FAP_LAYOUT, decode_frame_rate
 from ..tables import NUM_BAPS, NUM_FAPS
 from .frame import AnimConfig, parse_anim_config, read_frame_header
 
-__all__ = ["BifsAnimDecoded", "decode_bifs_anim", "MAX_FRAMES"]
-
-MAX_FRAMES = 1 << 17
+__all__ = ["BifsAnimDecoded", "decode_bifs_anim"]
 
 
 @dataclass
@@ -62,7 +60,12 @@ class BifsAnimDecoded:
 
 def decode_bifs_anim(stream: EncodedStream, node_kinds: dict[int, str], *,
                      bap_step_table: str = "active", strict: bool = False,
-                     max_frames: int = MAX_FRAMES) -> BifsAnimDecoded:
+                     limits=None) -> BifsAnimDecoded:
+    """Decode ``stream`` (see the module docstring); ``limits``: a
+    :class:`fbacodec.limits.Limits` (default: the current ones), whose ``max_frames`` bounds the
+    output frames (sample times and skip counts could ask for millions)."""
+    from ..limits import resolve
+    max_frames = resolve(limits).max_frames
     cfg = parse_anim_config(stream.dsi, stream.oti)
     kinds = {}
     for nid in cfg.node_ids:
@@ -136,7 +139,8 @@ def decode_bifs_anim(stream: EncodedStream, node_kinds: dict[int, str], *,
         repeats.append(rep)
         frames[k]["frame"] = fnum[k] - f0
     if sum(repeats) > max_frames:
-        raise BitstreamError(f"more than {max_frames} output frames", None, what="BIFS-Anim")
+        from ..errors import LimitError
+        raise LimitError("max_frames", sum(repeats), max_frames, "BIFS-Anim output frames")
     tracks = {}
     for j, nid in enumerate(cfg.node_ids):
         tracks[nid] = _track(kinds[nid], rows[j], repeats, fps)

@@ -227,3 +227,20 @@ def test_bad_streams():
         decode_bifs_anim(extra, {1: "face"})
     with pytest.raises(EncodeError, match="Face node: it takes FAPs"):
         encode_bifs_anim([AnimNode(1, "face", _bap("vreng_epfl_u_sad_v31"))], node_id_bits=3)
+
+
+@needs_realdata
+def test_sample_times_beyond_the_frame_limit():
+    from fbacodec.errors import LimitError
+    from fbacodec.limits import Limits
+    src = _fap("xface_anger")
+    enc = encode_bifs_anim([AnimNode(1, "face", src)], node_id_bits=3)
+    s = enc.stream.samples
+    far = EncodedStream(1, enc.stream.dsi, 25, (s[0], Sample(10 ** 9, s[1].data, False)))
+    with pytest.raises(LimitError, match="max_frames"):
+        decode_bifs_anim(far, {1: "face"}, limits=Limits(max_frames=10_000))
+    # within the limit: the gap is held, as the container's times say (with a warning)
+    ok = EncodedStream(1, enc.stream.dsi, 25, (s[0], Sample(50, s[1].data, False)))
+    with pytest.warns(Warning, match="sample times are used"):
+        t = decode_bifs_anim(ok, {1: "face"}).tracks[1]
+    assert t.nframes == 51 and (t.values[:50] == t.values[0]).all()

@@ -115,3 +115,19 @@ class LimitError(FbaCodecError):
         text = (f"{what}: {value:,} exceeds the limit {limit} = {bound:,} (raise it with "
                 f"Limits({limit}=...) or the CLI's --limit {limit}=N)")
         super().__init__(f"{where}: {text}" if where else text)
+
+
+class ModelError(FbaCodecError):
+    """A face/body model (FDP, BDP, their tables, the scene graph they name) is unusable.
+
+    ``node`` names the node (type and DEF name, or its place), ``field`` the field at fault; the
+    message says what is wrong.  Raised before anything is deformed or written."""
+
+    def __init__(self, message: str, *, node: str | None = None, field: str | None = None):
+        self.message = message
+        self.node = node
+        self.field = field
+        where = node or ""
+        if field:
+            where = f"{where}.{field}" if where else field
+        super().__init__(f"{where}: {message}" if where else message)

@@ -61,3 +61,5 @@ cli.add_command(stats)
 cli.add_command(demo)
 # commands of other domains register here, one line each
 cli.add_command(info)
+from .animate import animate  # noqa: E402
+cli.add_command(animate)

@@ -357,3 +357,15 @@ def test_cli_body_model_with_bap_frames(tmp_path):
     # a face file asked of a body-only stream: one clear error, no output
     assert_bad(run("decode", mp4, "-o", tmp_path / "b.fap"), tmp_path / "b.fap",
                contains="no face")
+
+
+@needs_realdata
+def test_cli_default_model_with_frames(tmp_path):
+    mp4 = tmp_path / "d.mp4"
+    res = run("encode", "default", "--animation", ANGER, "-o", mp4)
+    assert res.exit_code == 0, res.stderr
+    movie = load_mp4(mp4.read_bytes())
+    (t, dec), = movie.animations
+    assert list(dec.kinds.values()) == ["face"]
+    check_track(parse_fap(decode_text(ANGER.read_bytes()), "a"), movie.animation().face,
+                fap_steps(1), ve_quant=1)

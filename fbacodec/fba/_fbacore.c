@@ -536,7 +536,14 @@ static PyObject *DecoderCore_result(DecoderCore *self, PyObject *noargs)
                          bytearray_of(b->masks, b->nrows * b->np), self->events);
 }
 
+static PyObject *DecoderCore_events(DecoderCore *self, PyObject *noargs)
+{
+    Py_INCREF(self->events);
+    return self->events;
+}
+
 static PyMethodDef DecoderCore_methods[] = {
+    {"events", (PyCFunction)DecoderCore_events, METH_NOARGS, "paramset changes seen in runs"},
     {"set_part", (PyCFunction)DecoderCore_set_part, METH_VARARGS, "install an intra header's state"},
     {"begin_plane", (PyCFunction)DecoderCore_begin_plane, METH_VARARGS, "record a plane"},
     {"decode_part", (PyCFunction)DecoderCore_decode_part, METH_VARARGS, "decode one part's data"},
@@ -876,7 +883,145 @@ done:
     return res;
 }
 
+/* -- the coder alone (tests and benchmarks) ---------------------------------------------- */
+
+static int models_from(PyObject *sizes, int adaptive, sac_model **out, Py_ssize_t *n)
+{
+    int64_t tmp[4096];
+    int k, len = get_int_list(sizes, tmp, 4096, "sizes");
+    if (len < 0) return -1;
+    *out = (sac_model *)calloc((size_t)(len ? len : 1), sizeof(sac_model));
+    if (!*out) {
+        PyErr_NoMemory();
+        return -1;
+    }
+    for (k = 0; k < len; k++)
+        if (sac_model_init(&(*out)[k], (int32_t)tmp[k], adaptive)) {
+            free(*out);
+            PyErr_SetString(PyExc_ValueError, "a model needs at least one symbol");
+            return -1;
+        }
+    *n = len;
+    return 0;
+}
+
+static void models_free(sac_model *m, Py_ssize_t n)
+{
+    Py_ssize_t k;
+    for (k = 0; k < n; k++) sac_model_free(&m[k]);
+    free(m);
+}
+
+/* sac_encode(symbols int32[], model_of int32[], sizes, adaptive) -> (bytes, nbits) | None:
+ * one segment (start, the symbols, flush) as SacEncoder codes it */
+static PyObject *sac_encode_symbols(PyObject *mod, PyObject *args)
+{
+    PyObject *syms, *which, *sizes, *res = NULL;
+    int adaptive;
+    Py_buffer sv, wv;
+    sac_model *models;
+    Py_ssize_t nm, k, n;
+    sac_enc e;
+    if (!PyArg_ParseTuple(args, "OOOi", &syms, &which, &sizes, &adaptive)) return NULL;
+    if (get_buffer(syms, &sv, 4, "symbols")) return NULL;
+    if (get_buffer(which, &wv, 4, "model_of")) {
+        PyBuffer_Release(&sv);
+        return NULL;
+    }
+    if (models_from(sizes, adaptive, &models, &nm)) {
+        PyBuffer_Release(&sv);
+        PyBuffer_Release(&wv);
+        return NULL;
+    }
+    n = sv.len / 4;
+    sac_enc_init(&e);
+    sac_enc_start(&e, 1);
+    for (k = 0; k < n && !e.err; k++) {
+        int32_t m = ((const int32_t *)wv.buf)[k];
+        if (m < 0 || m >= nm || k >= wv.len / 4) {
+            e.err = SAC_ERR_RANGE;
+            break;
+        }
+        sac_encode(&e, ((const int32_t *)sv.buf)[k], &models[m]);
+    }
+    if (!e.err) sac_enc_flush(&e, 1);
+    if (e.err) {
+        res = Py_None;
+        Py_INCREF(res);
+    } else {
+        res = Py_BuildValue("(NL)", bytes_of(e.buf, (e.pos + 7) / 8), (long long)e.pos);
+    }
+    sac_enc_free(&e);
+    models_free(models, nm);
+    PyBuffer_Release(&sv);
+    PyBuffer_Release(&wv);
+    return res;
+}
+
+/* sac_decode(data, nbits, model_of int32[], sizes, adaptive) -> (symbols bytes(int32), end) |
+ * None: one segment (start, one symbol per model_of entry, end_segment(14)) */
+static PyObject *sac_decode_symbols(PyObject *mod, PyObject *args)
+{
+    PyObject *data, *which, *sizes, *res = NULL;
+    long long nbits;
+    int adaptive;
+    Py_buffer dv, wv;
+    sac_model *models;
+    Py_ssize_t nm, k, n;
+    sac_dec d;
+    int32_t *out;
+    int64_t end;
+    if (!PyArg_ParseTuple(args, "OLOOi", &data, &nbits, &which, &sizes, &adaptive)) return NULL;
+    if (PyObject_GetBuffer(data, &dv, PyBUF_SIMPLE) < 0) return NULL;
+    if (nbits < 0 || nbits > (long long)dv.len * 8) {
+        PyBuffer_Release(&dv);
+        return PyErr_Format(PyExc_ValueError, "nbits outside the data");
+    }
+    if (get_buffer(which, &wv, 4, "model_of")) {
+        PyBuffer_Release(&dv);
+        return NULL;
+    }
+    if (models_from(sizes, adaptive, &models, &nm)) {
+        PyBuffer_Release(&dv);
+        PyBuffer_Release(&wv);
+        return NULL;
+    }
+    n = wv.len / 4;
+    out = (int32_t *)malloc(sizeof(int32_t) * (size_t)(n ? n : 1));
+    if (!out) {
+        models_free(models, nm);
+        PyBuffer_Release(&dv);
+        PyBuffer_Release(&wv);
+        return PyErr_NoMemory();
+    }
+    sac_dec_init(&d, (const uint8_t *)dv.buf, nbits, 0);
+    sac_dec_start(&d, 0);
+    for (k = 0; k < n && !d.err; k++) {
+        int32_t m = ((const int32_t *)wv.buf)[k];
+        if (m < 0 || m >= nm) {
+            d.err = SAC_ERR_RANGE;
+            break;
+        }
+        out[k] = sac_decode(&d, &models[m]);
+    }
+    end = d.err ? 0 : sac_dec_end_segment(&d, 14);
+    if (d.err) {
+        res = Py_None;
+        Py_INCREF(res);
+    } else {
+        res = Py_BuildValue("(NL)", bytes_of(out, n * 4), (long long)end);
+    }
+    free(out);
+    sac_dec_free(&d);
+    models_free(models, nm);
+    PyBuffer_Release(&dv);
+    PyBuffer_Release(&wv);
+    return res;
+}
+
 static PyMethodDef module_methods[] = {
+    {"sac_encode", sac_encode_symbols, METH_VARARGS, "one arithmetic-coded segment"},
+    {"sac_decode", sac_decode_symbols, METH_VARARGS, "decode one arithmetic-coded segment"},
     {"encode_p_planes", encode_p_planes, METH_VARARGS, "the P planes of one intra period"},
     {"assemble", assemble, METH_VARARGS, "an FBA object from coded planes"},
     {NULL, NULL, 0, NULL}};

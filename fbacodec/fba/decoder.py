@@ -106,29 +106,26 @@ def decode_fba(data: bytes, *, strict: bool = False, bap_step_table: str = "acti
         raise ValueError("default_ranges must be 'first_intra' or 'visage'")
     core = native.fba_core()
     if core is not None:
-        pending: list = []
-        try:
-            out = _decode(data, strict, bap_step_table, default_ranges, max_frames, core,
-                          pending.append)
-        except FbaCodecError:
-            out = None
+        # warnings are held back until the compiled attempt succeeds (else the pure path
+        # gives them again, with its error)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                out = _decode(data, strict, bap_step_table, default_ranges, max_frames, core)
+            except FbaCodecError:
+                out = None
         if out is not None:
-            for _pos, message in sorted(pending, key=lambda x: x[0]):
-                warnings.warn(message, FormatWarning, stacklevel=2)
+            for w in caught:
+                warnings.warn(w.message, w.category, stacklevel=2)
             return out
-    return _decode(data, strict, bap_step_table, default_ranges, max_frames, None, None)
+    return _decode(data, strict, bap_step_table, default_ranges, max_frames, None)
 
 
-def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer):
-    """The plane loop.  ``core_mod`` None: pure (warnings raised as they happen); else the
-    compiled core decodes the data and P plane runs, warnings go to ``defer`` and None is
-    returned when the core gives up."""
-    if defer is None:
-        def warn(message, pos):
-            warnings.warn(message, FormatWarning, stacklevel=4)
-    else:
-        def warn(message, pos):
-            defer((pos, message))
+def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod):
+    """The plane loop.  ``core_mod`` None: pure; else the compiled core decodes the data and the
+    runs of P planes, and None is returned when it gives up."""
+    def warn(message):
+        warnings.warn(message, FormatWarning, stacklevel=4)
     r = BitReader(data, what="FBA stream")
     total_bits = r.end
     container = {"object_start_code": 0, "plane_start_codes": 0, "final_stuffing": 0,
@@ -143,6 +140,7 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer
     body = PartState(BAP_LAYOUT)
     sac = SacDecoder(r, past_end="error")
     core = None
+    warned = 0
     if core_mod is not None:
         core = core_mod.DecoderCore(r.bits.tobytes())
     planes: list[PlaneInfo] = []
@@ -174,6 +172,11 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer
                                                                     paramset_seen)
             if status < 0:
                 return None
+            events = core.events()
+            for _plane, bit, old, new in events[warned:]:
+                # a paramset change inside the run
+                warn(f"FBA stream: bit {bit}: fba_paramset_mask changes from {old} to {new}")
+            warned = len(events)
         else:
             start_bit = r.pos
             hdr_start = r.pos
@@ -183,12 +186,12 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer
             pbits = {"header": r.pos - hdr_start}
             if paramset_seen and h.paramset != paramset_seen:
                 warn(f"FBA stream: bit {hdr_start}: fba_paramset_mask changes from "
-                     f"{paramset_seen} to {h.paramset}", hdr_start)
+                     f"{paramset_seen} to {h.paramset}")
             paramset_seen = h.paramset
             if h.frame_rate is not None:
                 fr = decode_frame_rate(*h.frame_rate)
                 if fr == 0:
-                    warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored", hdr_start)
+                    warn(f"FBA stream: bit {hdr_start}: frame rate 0 ignored")
                 else:
                     frame_rate = fr
             if core is not None:
@@ -279,7 +282,7 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer
         if strict:
             raise r.error("no end code 0x000001B1 (truncated stream?)", cls=EndOfStreamError)
         warn(f"FBA stream: no end code 0x000001B1 after {nplanes} planes "
-             "(the stream may be truncated)", 1 << 62)
+             "(the stream may be truncated)")
     # trailing bytes after the end code
     if r.pos < r.end:
         container["padding"] += r.end - r.pos
@@ -293,9 +296,6 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod, defer
         return FbaDecoded(anim, planes, container, fr, total_bits)
     res = core.result()
     rec = np.frombuffer(res[0], dtype=np.int64).reshape(-1, res[1])
-    for _plane, bit, old, new in res[7]:
-        # paramset changes inside P plane runs (sorted into stream order by the caller)
-        warn(f"FBA stream: bit {bit}: fba_paramset_mask changes from {old} to {new}", bit)
     anim = _animation_from_core(res, rec, fr)
     return FbaDecoded(anim, _CorePlanes(rec, time_codes), container, fr, total_bits)
 

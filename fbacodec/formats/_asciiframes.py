@@ -297,12 +297,15 @@ def header_count_warning(header: Header, frame_numbers, warn: Warnings) -> None:
 def check_writable_frames(frame_numbers, kind: str) -> None:
     """A writer refuses what its reader would reject: negative or non-increasing frame numbers."""
     from ..errors import EncodeError
-    fn = [int(x) for x in frame_numbers]
-    for i, x in enumerate(fn):
-        if x < 0 or (i and x <= fn[i - 1]):
-            raise EncodeError(f"cannot write a {kind} file: frame {i} has frame number {x}"
-                              + (f" after {fn[i - 1]}" if i else "")
-                              + " (frame numbers must be >= 0 and increasing)")
+    fn = np.asarray(frame_numbers, dtype=np.int64)
+    bad = (fn < 0)
+    bad[1:] |= fn[1:] <= fn[:-1]
+    if bad.any():
+        i = int(np.argmax(bad))
+        x = int(fn[i])
+        raise EncodeError(f"cannot write a {kind} file: frame {i} has frame number {x}"
+                          + (f" after {int(fn[i - 1])}" if i else "")
+                          + " (frame numbers must be >= 0 and increasing)")
 
 
 def format_number(x: float) -> str:
@@ -450,57 +453,78 @@ def fast_warnings(rec: FastRecords, source: str, versions, unknown_version: str)
     return warn
 
 
-def format_int_lines(values: np.ndarray, counts: np.ndarray) -> list[str]:
-    """Integers as text lines: ``counts[i]`` values per line (>= 1), one space between values.
+_SMALL = 10000
+_small_table = None
 
-    One numpy pass instead of ``str()`` per value: every value gets a fixed-width slot of digit
-    bytes, right-aligned, the leading zeros and the unused sign position become NUL bytes and are
-    dropped, and the slot's last byte is the separator (a space, a newline after a line's last
-    value)."""
-    v = np.asarray(values, dtype=np.int64)
-    n = len(v)
-    if not n:
-        return []
-    neg = v < 0
-    a = np.abs(v)
-    top = int(a.max())
-    ndigits = len(str(top))
+
+def _digit_slots(a: np.ndarray, ndigits: int) -> np.ndarray:
+    """(n, ndigits + 1) bytes per value: a sign slot (NUL, or "-" set by the caller) and the
+    digits right-aligned, leading positions NUL."""
+    n = len(a)
     nd = np.ones(n, dtype=np.int64)
     p = 10
     for _ in range(ndigits - 1):
         nd += a >= p
         p *= 10
-    width = ndigits + 2                      # sign, digits, separator
-    m = np.zeros((n, width), dtype=np.uint8)
+    m = np.zeros((n, ndigits + 1), dtype=np.uint8)
     x = a.copy()
     for k in range(ndigits):
-        col = width - 2 - k
-        m[:, col] = np.where(k < nd, 48 + x % 10, 0)
+        m[:, ndigits - k] = np.where(k < nd, 48 + x % 10, 0)
         x //= 10
-    rows = np.flatnonzero(neg)
-    m[rows, width - 2 - nd[rows]] = 45       # "-"
-    sep = np.full(n, 32, dtype=np.uint8)
-    sep[np.cumsum(counts) - 1] = 10
-    m[:, width - 1] = sep
+    return m, nd
+
+
+def _small():
+    """Byte slots of every value in (-_SMALL, _SMALL), built once: a gather replaces the digit
+    loop for the values animation files hold."""
+    global _small_table
+    if _small_table is None:
+        v = np.arange(-_SMALL + 1, _SMALL, dtype=np.int64)
+        m, nd = _digit_slots(np.abs(v), len(str(_SMALL - 1)))
+        rows = np.flatnonzero(v < 0)
+        m[rows, m.shape[1] - 1 - nd[rows]] = 45
+        _small_table = m
+    return _small_table
+
+
+def format_int_lines(values: np.ndarray, counts: np.ndarray) -> list[str]:
+    """Integers as text lines: ``counts[i]`` values per line (>= 1), one space between values.
+
+    One numpy pass instead of ``str()`` per value: every value gets a fixed-width slot of bytes,
+    right-aligned, whose unused leading positions are NUL bytes (dropped at the end), followed by
+    the separator (a space, a newline after a line's last value)."""
+    v = np.asarray(values, dtype=np.int64)
+    n = len(v)
+    if not n:
+        return []
+    a = np.abs(v)
+    top = int(a.max())
+    table = _small()
+    w = max(table.shape[1], len(str(top)) + 1)
+    m = np.zeros((n, w + 1), dtype=np.uint8)
+    big = np.flatnonzero(a >= _SMALL)        # (frame numbers of long files, say)
+    m[:, w - table.shape[1]:w] = table[np.clip(v, 1 - _SMALL, _SMALL - 1) + (_SMALL - 1)]
+    if len(big):
+        slots, nd = _digit_slots(a[big], w - 1)
+        neg = np.flatnonzero(v[big] < 0)
+        slots[neg, w - 1 - nd[neg]] = 45
+        m[big, :w] = slots
+    m[:, -1] = 32
+    m[np.cumsum(counts) - 1, -1] = 10
     flat = m.reshape(-1)
     text = flat[flat != 0].tobytes().decode("ascii")
     return text[:-1].split("\n")
 
 
 def frame_value_table(groups: np.ndarray, columns: list, table: np.ndarray):
-    """Flatten the printed values of every frame: frame f prints ``table[f, columns[groups[f]]]``.
-    Returns (values in frame order, count per frame) for :func:`format_int_lines`."""
-    n = len(groups)
-    widths = np.array([len(c) for c in columns], dtype=np.int64)
-    counts = widths[groups]
-    offsets = np.zeros(n, dtype=np.int64)
-    np.cumsum(counts[:-1], out=offsets[1:])
-    flat = np.empty(int(counts.sum()), dtype=np.int64)
+    """Flatten the printed values of every frame: frame f prints ``table[f, columns[groups[f]]]``
+    (``columns[g]`` increasing).  Returns (values in frame order, count per frame) for
+    :func:`format_int_lines`."""
+    colmask = np.zeros((len(columns), table.shape[1]), dtype=bool)
     for g, cols in enumerate(columns):
-        frames = np.flatnonzero(groups == g)
-        if len(frames):
-            flat[offsets[frames][:, None] + np.arange(len(cols))] = table[frames][:, cols]
-    return flat, counts
+        colmask[g, cols] = True
+    sel = colmask[groups]
+    return table[sel], sel.sum(axis=1)
 
 
 def group_rows(key: np.ndarray):

@@ -8,6 +8,7 @@ Reconstruction is checked with the FBA stream tests' own checker (tests/fba_chec
 from __future__ import annotations
 
 from paths import TESTVECTORS
+from vectors import load_manifest
 import json
 import random
 import struct
@@ -490,8 +491,8 @@ def test_json_inputs_are_told_apart_by_their_format_key(tmp_path):
 
 
 def test_no_binary_on_a_terminal(face_body, monkeypatch):
-    import fbacodec.cli as cli_module
-    monkeypatch.setattr(cli_module, "_stdout_is_terminal", lambda: True)
+    import fbacodec.fileio
+    monkeypatch.setattr(fbacodec.fileio, "_stdout_is_terminal", lambda: True)
     res = run("encode", face_body / "face.fap", "-o", "-")
     assert_bad_input(res, contains="terminal")
     assert res.stdout_bytes == b""
@@ -503,10 +504,7 @@ VECTORS = TESTVECTORS / "fba"
 
 
 def _vectors():
-    manifest = VECTORS / "manifest.json"
-    if not manifest.exists():
-        return []
-    return json.loads(manifest.read_text())["vectors"]
+    return load_manifest("fba")
 
 
 def _cli_options(opt: dict) -> list[str]:

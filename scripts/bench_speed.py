@@ -150,11 +150,8 @@ def bifs_decode_s(repeat: int) -> dict:
     from fbacodec.models import synthetic_face
     out = {}
     for name, kw in (("unquantised", {}), ("quantised", {"quantised": True})):
-        stream = synthetic_face(10000, **kw)
-        dsi, oti, aus = encode_stream(stream)
-        items = [(au.time, data, au.is_rap) for au, data in zip(stream.access_units, aus)]
-        out[name] = best(lambda: decode_stream(dsi, oti, items, timescale=stream.timescale),
-                         repeat)
+        encoded = encode_stream(synthetic_face(10000, **kw))
+        out[name] = best(lambda: decode_stream(encoded), repeat)
     return out
 
 

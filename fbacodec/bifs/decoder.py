@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..bits import BitReader
 from ..errors import UnsupportedError
 from . import quant as Q
@@ -434,6 +436,11 @@ class BifsDecoder:
             cpos = r.pos
             count = r.read(nb, "MF count")
             self._check_count(r, count, self._min_elem_bits(node, f), cpos)
+        if count and not is_node:
+            block = self._mf_block(r, f, count)
+            if block is not None:
+                s._qp14_set_length(len(block))
+                return block
         try:
             i = 0
             while True:
@@ -463,6 +470,62 @@ class BifsDecoder:
                 s.active_qp = saved_qp
         s._qp14_set_length(len(values))
         return values
+
+    def _mf_block(self, r: BitReader, f: FieldDef, count: int):
+        """The ``count`` values of a non-node MF field whose elements have one fixed width (raw
+        int32 / float32 components without efficient floats, or linearly quantised components)
+        read as one block: numpy unpacks every code at once and the quantiser runs on whole
+        arrays (``dequantize_array``, float32-exact like the per-value path).  None for anything
+        else (normals, rotations, efficient floats, strings, a field that runs past the data, an
+        invalid QP): the per-value path reads it and reports any error."""
+        s = self.s
+        sftype = f.sftype
+        qi = s._quant_info(f, sftype)
+        if qi is None:
+            if sftype == "SFInt32":
+                ncomp = 1
+            elif sftype == "SFFloat":
+                ncomp = 1
+            elif sftype in RAW_FLOAT_COMPS:
+                ncomp = RAW_FLOAT_COMPS[sftype]
+            else:
+                return None
+            if s._efficient() and sftype != "SFInt32":
+                return None
+            nbits = 32
+        else:
+            cat, nbits, bmin, bmax, offset = qi
+            if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
+                return None
+            ncomp = NCOMP[sftype]
+        total = count * ncomp * nbits
+        if total > r.end - r.pos:
+            return None
+        bits = r.bits[r.pos:r.pos + total]
+        r.pos += total
+        if s.stats is not None:
+            if qi is None:
+                s.stats.raw_bits += total
+            else:
+                s.stats.quantised_bits += total
+        if qi is None:
+            raw = bits.tobytes()
+            if sftype == "SFInt32":
+                return np.frombuffer(raw, dtype=">i4").tolist()
+            vals = np.frombuffer(raw, dtype=">f4").astype(np.float64).tolist()
+            if ncomp == 1:
+                return vals
+            return list(zip(*[iter(vals)] * ncomp))
+        unpacked = np.frombuffer(bits.unpack(), dtype=np.uint8).reshape(-1, nbits)
+        weights = np.left_shift(np.int64(1), np.arange(nbits - 1, -1, -1, dtype=np.int64))
+        codes = (unpacked.astype(np.int64) @ weights).reshape(count, ncomp)
+        if cat in (13, 14):
+            return (codes[:, 0] + offset).tolist()
+        cols = [Q.dequantize_array(codes[:, c], bmin[c], bmax[c], nbits).astype(np.float64)
+                for c in range(ncomp)]
+        if sftype == "SFFloat":
+            return cols[0].tolist()
+        return list(zip(*(c.tolist() for c in cols)))
 
     def _element(self, r, node: Node, f: FieldDef, depth: int):
         """One element of MF field ``f`` of ``node`` (indexed commands)."""

@@ -5,7 +5,6 @@ random animations and damaged streams."""
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from hypothesis import strategies as st
 
 from conftest import needs_realdata
 from paths import REALDATA, TESTVECTORS
+from vectors import load_manifest
 from test_fba_roundtrip import animations
 
 from fbacodec import native
@@ -32,7 +32,7 @@ pytestmark = pytest.mark.skipif(
     reason="the compiled core is not built (or FBACODEC_PURE=1: the pure-path run of the suite)")
 
 VECTORS = TESTVECTORS / "fba"
-MANIFEST = json.loads((VECTORS / "manifest.json").read_text())["vectors"]
+MANIFEST = load_manifest("fba")
 
 
 def run(fn, *args, pure: bool, **kw):

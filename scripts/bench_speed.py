@@ -4,8 +4,9 @@
 * the stream: ``../shared/realdata/fap/xface_anger.fap`` repeated to 10,800 frames (a temp dir);
 * FBA decode and encode in frames/s, in-process (``decode_fba`` / ``encode_fba``, best of
   ``--repeat``) and through the CLI (``fbacodec decode big.fba -o big.fap`` and ``fbacodec encode
-  big.fap -o big.fba``, best of ``--cli-repeat``), the CLI figure with the start-up (interpreter,
-  imports: ``fbacodec --version``, measured the same way) subtracted and reported apart;
+  big.fap -o big.fba``, best of ``--cli-repeat``), the CLI figure with the start-up subtracted and
+  reported apart: the same command on the file cut to one frame (interpreter, imports, option
+  parsing, output writing), and ``fbacodec --version`` for reference;
 * .fap text read and write seconds of that stream (``read_fap`` / ``write_fap``);
 * symbols/s of the arithmetic decoder alone: one segment of 200,000 symbols in 66 adaptive models
   of 121 symbols (the width of a real FAP inter model) decoded by ``SacDecoder`` (pure) and by
@@ -88,6 +89,11 @@ def make_stream(tmp: Path) -> tuple[Path, Path, FapTrack]:
     fap.write_text(write_fap(big))
     fba = tmp / "big.fba"
     fba.write_bytes(encode_fba(Animation(face=big)).data)
+    # the same file cut to its first frame: a CLI run on it is the command's fixed cost
+    one = FapTrack(t.frame_rate, np.arange(1), t.mask[:1], t.values[:1], t.viseme[:1],
+                   t.expression[:1], t.name)
+    (tmp / "one.fap").write_text(write_fap(one))
+    (tmp / "one.fba").write_bytes(encode_fba(Animation(face=one)).data)
     return fap, fba, big
 
 
@@ -174,11 +180,17 @@ def run(repeat: int, cli_repeat: int, with_bifs: bool) -> dict:
                 k = repeat if not pure else max(1, repeat // 3)
                 r["decode_s"] = best(lambda: decode_fba(data), k)
                 r["encode_s"] = best(lambda: encode_fba(anim), k)
+            # start-up: the interpreter, the imports and everything else a command costs
+            # whatever its input (the same command on a one-frame file), subtracted below
             r["startup_s"] = cli(["--version"], pure, cli_repeat)
+            r["startup_decode_s"] = cli(["decode", str(tmp / "one.fba"), "-o",
+                                         str(tmp / "one_out.fap")], pure, cli_repeat)
+            r["startup_encode_s"] = cli(["encode", str(tmp / "one.fap"), "-o",
+                                         str(tmp / "one_out.fba")], pure, cli_repeat)
             r["cli_decode_s"] = cli(["decode", str(fba), "-o", str(tmp / "out.fap")], pure,
-                                    cli_repeat if not pure else 1) - r["startup_s"]
+                                    cli_repeat if not pure else 1) - r["startup_decode_s"]
             r["cli_encode_s"] = cli(["encode", str(fap), "-o", str(tmp / "out.fba")], pure,
-                                    cli_repeat if not pure else 1) - r["startup_s"]
+                                    cli_repeat if not pure else 1) - r["startup_encode_s"]
             r["decode_fps"] = FRAMES / r["decode_s"]
             r["encode_fps"] = FRAMES / r["encode_s"]
             r["cli_decode_fps"] = FRAMES / r["cli_decode_s"]
@@ -203,16 +215,20 @@ def table(res: dict) -> str:
     c, p = res.get("compiled") or {}, res["pure"]
     rows = [("FBA decode in-process (frames/s)", "decode_fps", "{:,.0f}"),
             ("FBA encode in-process (frames/s)", "encode_fps", "{:,.0f}"),
-            ("CLI decode .fba -> .fap (frames/s, start-up excluded)", "cli_decode_fps", "{:,.0f}"),
-            ("CLI encode .fap -> .fba (frames/s, start-up excluded)", "cli_encode_fps", "{:,.0f}"),
+            ("CLI decode .fba -> .fap (frames/s, fixed cost excluded)", "cli_decode_fps",
+             "{:,.0f}"),
+            ("CLI encode .fap -> .fba (frames/s, fixed cost excluded)", "cli_encode_fps",
+             "{:,.0f}"),
             ("CLI start-up: fbacodec --version (s)", "startup_s", "{:.3f}"),
+            ("CLI fixed cost: decode of a 1-frame .fba (s)", "startup_decode_s", "{:.3f}"),
+            ("CLI fixed cost: encode of a 1-frame .fap (s)", "startup_encode_s", "{:.3f}"),
             ("arithmetic decoder (symbols/s)", "sac_symbols_per_s", "{:,.0f}")]
     out = [f"{res['frames']:,}-frame stream ({res['source']} repeated, {res['fba_bytes']:,} bytes); "
            f"{res['clock']} time, best of several runs",
            "", f"{'':56} {'compiled':>14} {'pure':>14} {'speed-up':>9}"]
     for label, key, fmt in rows:
         cv = c.get(key)
-        ratio = (cv / p[key] if key != "startup_s" else p[key] / cv) if cv else float("nan")
+        ratio = (p[key] / cv if key.startswith("startup") else cv / p[key]) if cv else float("nan")
         out.append(f"{label:56} {fmt.format(cv) if cv else '-':>14} {fmt.format(p[key]):>14} "
                    f"{ratio:>8.1f}x")
     out.append(f"{'.fap read / write of the stream (s)':56} "
@@ -220,7 +236,7 @@ def table(res: dict) -> str:
     if "bifs_decode_s" in res:
         b = res["bifs_decode_s"]
         out.append(f"{'BIFS decode synthetic_face(10000) unquant. / quant. (s)':56} "
-                   f"{b['unquantised']:.3f} / {b['quantised']:.3f} (same code on both paths)")
+                   f"{b['unquantised']:.3f} / {b['quantised']:.3f} (numpy, both paths)")
     out.append("")
     for k, t in res["targets"].items():
         got = t["got"]

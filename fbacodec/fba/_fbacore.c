@@ -117,12 +117,19 @@ static void DecoderCore_dealloc(DecoderCore *self)
 static int DecoderCore_init(DecoderCore *self, PyObject *args, PyObject *kw)
 {
     PyObject *data;
-    if (!PyArg_ParseTuple(args, "O", &data)) return -1;
+    long long nbits = -1;
+    if (self->have_view) {
+        PyErr_SetString(PyExc_RuntimeError, "DecoderCore is initialised once");
+        return -1;
+    }
+    if (!PyArg_ParseTuple(args, "O|L", &data, &nbits)) return -1;
     if (PyObject_GetBuffer(data, &self->view, PyBUF_SIMPLE) < 0) return -1;
     self->have_view = 1;
     Py_INCREF(data);
     self->data = data;
-    sac_dec_init(&self->d, (const uint8_t *)self->view.buf, (int64_t)self->view.len * 8, 0);
+    if (nbits < 0 || nbits > (long long)self->view.len * 8) nbits = (long long)self->view.len * 8;
+    /* (the data's bit length: a bitarray input need not fill its last byte) */
+    sac_dec_init(&self->d, (const uint8_t *)self->view.buf, (int64_t)nbits, 0);
     memset(self->part, 0, sizeof(self->part));
     self->part[0].np = NFAPS;
     self->part[0].is_face = 1;

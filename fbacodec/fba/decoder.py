@@ -142,7 +142,7 @@ def _decode(data, strict, bap_table, default_ranges, max_frames, core_mod):
     core = None
     warned = 0
     if core_mod is not None:
-        core = core_mod.DecoderCore(r.bits.tobytes())
+        core = core_mod.DecoderCore(r.bits.tobytes(), r.end)
     planes: list[PlaneInfo] = []
     nplanes = 0
     time_codes = {}

@@ -13,7 +13,7 @@ setup(
             "fbacodec.fba._fbacore",
             sources=["fbacodec/fba/_fbacore.c"],
             depends=["fbacodec/entropy/sac_core.h"],
-            extra_compile_args=["-O2"],
+            extra_compile_args=["-O3"],
             optional=True,
         ),
     ],

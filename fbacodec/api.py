@@ -14,9 +14,13 @@ import dataclasses
 import os
 from typing import Any
 
-from .animation import Animation
+from typing import TYPE_CHECKING
+
 from .containers.stream import EncodedStream
 from .fileio import write_outputs
+
+if TYPE_CHECKING:           # numpy and the codecs load on first use, not at import
+    from .animation import Animation
 
 __all__ = ["read_animation", "write_animation", "encode_fba", "decode_fba", "fba_stats",
            "load_scene", "save_scene", "encode_scene", "decode_scene", "scene_stats",
@@ -146,6 +150,7 @@ def to_json(obj: Any) -> Any:
     encoder's report), or anything made of dicts, lists, numbers and numpy values."""
     import json
 
+    from .animation import Animation
     from .scene.files import Scene
     from .scene.model import BifsStream
     if isinstance(obj, Animation):

@@ -25,9 +25,19 @@ from .limit_options import limit_options
 __all__ = ["cli", "main", "CliError"]
 
 
+def _print_version(ctx: click.Context, param, value) -> None:
+    """``--version``: which core is active is asked only here (it loads the compiled core, and
+    with it the FBA codec: no other command should pay that at start-up)."""
+    if not value or ctx.resilient_parsing:
+        return
+    click.echo(f"fbacodec, version {__version__} ({native.implementation()})")
+    ctx.exit()
+
+
 @click.group(context_settings=CONTEXT)
-@click.version_option(__version__, "-V", "--version", prog_name="fbacodec",
-                      message=f"%(prog)s, version %(version)s ({native.implementation()})")
+@click.option("-V", "--version", is_flag=True, expose_value=False, is_eager=True,
+              callback=_print_version, help="Show the version and which core (compiled or pure "
+                                            "Python) is active, and exit.")
 @limit_options
 def cli():
     """fbacodec: MPEG-4 Face and Body Animation codec.

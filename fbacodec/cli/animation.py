@@ -8,7 +8,6 @@ from pathlib import Path
 
 import click
 
-from ..animation import merge_animations
 from ..errors import EncodeError
 from ..io import Input
 from .common import CliError, echo_json, to_json, write
@@ -34,6 +33,7 @@ def encode(ins: list[Input], output: str, *, as_json: bool, verbose: bool, **opt
     if fba:
         raise CliError(f"{fba[0].name}: already an FBA stream; 'fbacodec decode' turns it back "
                        f"into frames")
+    from ..animation import merge_animations
     loaded = [(i.name, i.format.load(i)) for i in ins]
     try:
         anim = merge_animations(loaded)

@@ -8,8 +8,18 @@ from pathlib import Path
 import click
 
 from ..io import Input
-from ..scene import files as scene_files
 from .common import echo_json, write
+
+
+class _Lazy:
+    """fbacodec.scene.files, imported on first use (the CLI starts without the scene layer)."""
+
+    def __getattr__(self, name):
+        from ..scene import files
+        return getattr(files, name)
+
+
+scene_files = _Lazy()
 
 #: the options of ``encode`` that only scene inputs take (refused, by name, for animation)
 ENCODE_OPTIONS = ("use_names", "predictive", "gpac_compat", "gpac_pad")

@@ -9,8 +9,23 @@
   test vectors (:mod:`.synthetic`).
 """
 
-from .defaults import MODEL_NAMES, default_model
-from .synthetic import FEATURE_POINTS, synthetic_body, synthetic_face
+import importlib
+
+#: public name -> submodule (imported on first use, PEP 562: the format registry imports
+#: :mod:`.exchange.formats` at start-up and must not pay for the model builders)
+_EXPORTS = {"MODEL_NAMES": ".defaults", "default_model": ".defaults",
+            "FEATURE_POINTS": ".synthetic", "synthetic_body": ".synthetic",
+            "synthetic_face": ".synthetic"}
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fbacodec.models' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = ["FEATURE_POINTS", "MODEL_NAMES", "default_model", "load_mesh_model",
            "synthetic_face", "synthetic_body"]

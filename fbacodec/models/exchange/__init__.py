@@ -14,10 +14,20 @@ import os
 from pathlib import Path
 
 from ...errors import ParseError
-from .mesh import MeshData
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from .mesh import MeshData
 
 __all__ = ["MESH_EXTENSIONS", "load_mesh_model", "mesh_from_bytes", "build_mesh_model",
            "MeshData"]
+
+
+def __getattr__(name: str):
+    if name == "MeshData":                  # numpy-backed: imported on first use
+        from .mesh import MeshData
+        return MeshData
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 #: extension -> mesh kind
 MESH_EXTENSIONS = {".glb": "gltf", ".gltf": "gltf", ".obj": "obj", ".ply": "ply"}

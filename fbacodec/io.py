@@ -307,3 +307,4 @@ for _f in (
 
 # model inputs (glTF/GLB, OBJ, PLY meshes; the named default models) register themselves
 from .models.exchange import formats as _model_formats  # noqa: E402,F401
+from .containers.mp4 import format as _mp4_format  # noqa: E402,F401  registers "mp4"

@@ -8,8 +8,18 @@ from pathlib import Path
 import click
 
 from ..io import Input
-from ..scene import files as scene_files
 from .common import echo_json, write
+
+
+class _Lazy:
+    """fbacodec.scene.files, imported on first use (the CLI starts without the scene layer)."""
+
+    def __getattr__(self, name):
+        from ..scene import files
+        return getattr(files, name)
+
+
+scene_files = _Lazy()
 
 #: the options of ``encode`` that only scene inputs take (refused, by name, for animation)
 ENCODE_OPTIONS = ("use_names", "predictive", "gpac_compat", "gpac_pad")
@@ -75,9 +85,6 @@ def decode(inp: Input, output: str, fmt: str | None, *, gpac_compat: bool) -> No
 
 def stats(inp: Input, *, as_json: bool, plot_path: str | None) -> None:
     """``fbacodec stats scene.bifs [--json]``."""
-    if plot_path is not None:
-        raise click.UsageError("--plot draws the bits per frame of an FBA stream; it does not "
-                               "apply to a scene yet")
     if inp.kind in MESH_KINDS + ("default",):
         # a model input: the stats of the .bifs that 'encode' would write (default options)
         scene = inp.format.load(inp)
@@ -86,8 +93,12 @@ def stats(inp: Input, *, as_json: bool, plot_path: str | None) -> None:
         st = scene_files.stats_of_bytes(data, "bifs", inp.name)
     else:
         st = scene_files.stats_of_bytes(inp.data, inp.kind, inp.name, inp.path)
+    if plot_path is not None:
+        from .plot import plot_scene
+        write([(plot_path, plot_scene(st, f"{Path(inp.name).name}: {st['total_bits']} bits, "
+                                          f"bits per node type"))], inputs=_inputs_of(inp))
     if as_json:
         echo_json(st)
-    else:
+    elif plot_path != "-":
         from ..scene.stats import format_bifs_stats
         click.echo(format_bifs_stats(st, inp.name).rstrip("\n"))

@@ -170,7 +170,7 @@ def to_json(obj: Any) -> Any:
         return obj.to_json()
     from .fba import FbaDecoded, FbaEncoded
     if isinstance(obj, FbaEncoded):
-        return {"bytes": len(obj.data), "report": _plain(obj.report)}
+        return {"bytes": len(obj.data), "report": obj.report.to_json()}
     if isinstance(obj, FbaDecoded):
         return {"frame_rate": obj.frame_rate, "total_bits": obj.total_bits,
                 "planes": len(obj.planes), "frames": to_json(obj.animation)}
@@ -178,6 +178,8 @@ def to_json(obj: Any) -> Any:
 
 
 def _plain(v: Any) -> Any:
+    if hasattr(v, "to_json") and callable(v.to_json):
+        return v.to_json()
     if isinstance(v, dict):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):

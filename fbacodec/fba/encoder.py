@@ -69,6 +69,7 @@ from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .decoder import MAX_OUTPUT_FRAMES
 from .parts import encode_part_data, write_part_intra_header
+from .report import EncodeReport
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_PLANE_START_CODE, PlaneHeader,
                      encode_frame_rate, minmax_table_bits, stuffing_bits, write_plane_header)
@@ -92,7 +93,7 @@ class FbaEncoderOptions:
 @dataclass
 class FbaEncoded:
     data: bytes
-    report: dict
+    report: EncodeReport
     symbols: list | None = None
 
 
@@ -752,22 +753,21 @@ def _encode_once(animation: Animation, opt: FbaEncoderOptions, scope: str) -> Fb
     data = _assemble(out, e.stats)
     nout = e.rel[-1] + 1
     seconds = nout / (e.frame_rate if e.frame_rate > 0 else 30.0)
-    report = {
-        "frames": nout, "source_frames": e.F, "planes": e.stats["planes"],
-        "intra_planes": e.stats["intra_planes"], "forced_intra": e.stats["forced_intra"],
-        "skipped_frames": e.stats["skipped_frames"], "bits": 8 * len(data), "bytes": len(data),
-        "frame_rate": e.frame_rate, "bits_per_frame": 8 * len(data) / nout,
-        "kbps": 8 * len(data) / seconds / 1000.0, "clamps": e.stats["clamps"],
-        "short_final_plane_protected": e.stats["short_final_plane_protected"],
-        "start_codes_inserted": e.stats["start_codes_inserted"],
-        "ranges": opt.ranges, "range_scope": scope, "periods": periods, "warnings": e.warnings,
-        "quantisers": [(p["frame"], p["fap_quant"], p["bap_quant"]) for p in periods
-                       if not p["forced"]],
-    }
+    report = EncodeReport(
+        frames=nout, source_frames=e.F, planes=e.stats["planes"],
+        intra_planes=e.stats["intra_planes"], forced_intra=e.stats["forced_intra"],
+        skipped_frames=e.stats["skipped_frames"], bits=8 * len(data), bytes=len(data),
+        frame_rate=e.frame_rate, bits_per_frame=8 * len(data) / nout,
+        kbps=8 * len(data) / seconds / 1000.0, clamps=e.stats["clamps"],
+        short_final_plane_protected=e.stats["short_final_plane_protected"],
+        start_codes_inserted=e.stats["start_codes_inserted"],
+        ranges=opt.ranges, range_scope=scope, periods=periods, warnings=e.warnings,
+        quantisers=[(p["frame"], p["fap_quant"], p["bap_quant"]) for p in periods
+                    if not p["forced"]])
     if opt.kbps is not None:
-        report["kbps_target"] = opt.kbps
-        report["kbps_met"] = report["kbps"] <= opt.kbps
-        report["kbps_trials"] = kbps_trials
+        report.kbps_target = opt.kbps
+        report.kbps_met = report.kbps <= opt.kbps
+        report.kbps_trials = kbps_trials
     return FbaEncoded(data, report, e.symbols)
 
 

@@ -21,6 +21,7 @@ from ..errors import EncodeError, ParseError
 from ..bifs import nodetables as nt
 from ..limits import LimitError, Limits, resolve
 from ..float32 import format_float32, format_float32_array, to_float32
+from .bt import _vectors
 from .compare import diff, scenes_equal          # re-exported for convenience
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -546,7 +547,7 @@ def _mf_numbers(sft: str, v: list) -> list | None:
         f = arr.astype(np.float32)
     if not np.isfinite(f).all():
         return None
-    return f.tolist() if n == 1 else list(map(tuple, f.tolist()))
+    return f.tolist() if n == 1 else _vectors(f)
 
 
 def _in_ndt(node_type: str, ndt: str | None) -> bool:
@@ -631,7 +632,9 @@ def load_scene_json(text: str | bytes, source: str = "scene JSON", *,
         raise ParseError(f"not valid JSON: {e.msg}", source=source, line=e.lineno,
                          column=e.colno) from None
     except ValueError as e:        # e.g. an integer literal beyond Python's 4,300 digits
-        raise ParseError(f"not valid JSON: {e}", source=source) from None
+        msg = "an integer of more than 4,300 digits" if "integer string conversion" in str(e) \
+            else str(e)
+        raise ParseError(f"not valid JSON: {msg}", source=source) from None
     except RecursionError:
         raise ParseError("JSON nested too deep", source=source) from None
     try:

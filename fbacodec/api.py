@@ -14,9 +14,13 @@ import dataclasses
 import os
 from typing import Any
 
-from .animation import Animation
+from typing import TYPE_CHECKING
+
 from .containers.stream import EncodedStream
 from .fileio import write_outputs
+
+if TYPE_CHECKING:           # numpy and the codecs load on first use, not at import
+    from .animation import Animation
 
 __all__ = ["read_animation", "write_animation", "encode_fba", "decode_fba", "fba_stats",
            "load_scene", "save_scene", "encode_scene", "decode_scene", "scene_stats",
@@ -146,6 +150,7 @@ def to_json(obj: Any) -> Any:
     encoder's report), or anything made of dicts, lists, numbers and numpy values."""
     import json
 
+    from .animation import Animation
     from .scene.files import Scene
     from .scene.model import BifsStream
     if isinstance(obj, Animation):
@@ -165,7 +170,7 @@ def to_json(obj: Any) -> Any:
         return obj.to_json()
     from .fba import FbaDecoded, FbaEncoded
     if isinstance(obj, FbaEncoded):
-        return {"bytes": len(obj.data), "report": _plain(obj.report)}
+        return {"bytes": len(obj.data), "report": obj.report.to_json()}
     if isinstance(obj, FbaDecoded):
         return {"frame_rate": obj.frame_rate, "total_bits": obj.total_bits,
                 "planes": len(obj.planes), "frames": to_json(obj.animation)}
@@ -173,6 +178,8 @@ def to_json(obj: Any) -> Any:
 
 
 def _plain(v: Any) -> Any:
+    if hasattr(v, "to_json") and callable(v.to_json):
+        return v.to_json()
     if isinstance(v, dict):
         return {str(k): _plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):

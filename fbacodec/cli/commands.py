@@ -12,20 +12,28 @@ from pathlib import Path
 import click
 
 from ..io import SCENE
-from . import animation, scene
+from . import animation, mp4, scene
 from .common import (CONTEXT, GroupedCommand, check_output, echo_json, input_format_option,
                      read_input, refuse_options, reporting)
 
 ANIMATION_IN = "Animation input options (.fap / .bap / frames JSON -> .fba)"
-SCENE_IN = "Scene input options (.bt / .wrl / scene JSON / .bifs / .nhnt)"
+SCENE_IN = "Scene input options (.bt / .wrl / scene JSON / .bifs / .nhnt / .mp4)"
 MODEL_IN = "Model input options (.glb / .gltf / .obj / .ply)"
+MP4_OUT = "Scene + animation options (MODEL --animation FRAMES -o .mp4 / .nhnt / .bifs)"
 FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 
 
 @click.command(context_settings=CONTEXT, cls=GroupedCommand, groups={
     ANIMATION_IN: animation.ENCODE_OPTIONS, SCENE_IN: scene.ENCODE_OPTIONS,
-    MODEL_IN: scene.MODEL_OPTIONS})
+    MODEL_IN: scene.MODEL_OPTIONS, MP4_OUT: mp4.ANIMATION_OPTIONS})
 @click.argument("inputs", nargs=-1, required=True, metavar="INPUT...")
+@click.option("--animation", "animation_paths", multiple=True, metavar="FRAMES",
+              help="Frames (.fap, .bap, frames JSON or .fba; twice for face and body) to "
+                   "animate the scene INPUT's Face/Body nodes with, in the same file (the "
+                   "animation options above apply to them).")
+@click.option("--carriage", type=click.Choice(mp4.CARRIAGES), default=None,
+              help="How the frames travel beside the scene: bifs-anim (the default, the only "
+                   "one written): a BIFS-Anim stream.")
 @click.option("-o", "--output", metavar="FILE",
               help="Output ('-' = stdout): .fba for animation; .bifs, .nhnt, .json or .bt for a "
                    "scene. Default: the first INPUT with extension .fba (animation) or .bifs "
@@ -80,7 +88,7 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")
 @input_format_option()
 @click.pass_context
-def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
+def encode(ctx, inputs, output, animation_paths, carriage, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
            no_skip, bap_steps, plane_start_codes, use_names, predictive, gpac_compat, gpac_pad,
            feature_points, mapping, max_error, amplitude, as_json, verbose, input_format):
     """Encode animation frames into an FBA stream, or a scene into a BIFS stream.
@@ -122,8 +130,31 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
                 raise click.UsageError("give -o/--output when the input is stdin")
             output = str(Path(paths[0]).with_suffix(".bifs" if is_scene else ".fba"))
             check_output(output, paths)
+        if not is_scene:
+            refuse_options(ctx, mp4.ANIMATION_OPTIONS, "animation frames (they are the "
+                                                       "--animation of a scene INPUT)")
+        if is_scene and mp4.wants_mp4_encode(output, animation_paths):
+            if len(ins) > 1:
+                raise click.UsageError("a scene is encoded on its own (one INPUT); its frames "
+                                       "go in --animation")
+            if not animation_paths:
+                refuse_options(ctx, animation.ENCODE_OPTIONS, "a scene without --animation")
+            refuse_options(ctx, ("bap_path",), "a scene (give the body as a second "
+                                               "--animation)")
+            report = mp4.encode(ins[0], output, animation_paths, carriage=carriage,
+                                fba_options=dict(fap_quant=fap_quant, bap_quant=bap_quant,
+                                                 intra_period=intra_period, kbps=kbps,
+                                                 ranges=ranges, skip=not no_skip,
+                                                 bap_step_table=bap_steps),
+                                use_names=use_names, predictive=predictive,
+                                gpac_compat=gpac_compat, gpac_pad=gpac_pad)
+            if as_json:
+                echo_json(report)
+            elif verbose:
+                click.echo(f"fbacodec: wrote {', '.join(report['output'])}", err=True)
+            return
         if is_scene:
-            refuse_options(ctx, animation.ENCODE_OPTIONS, "a scene")
+            refuse_options(ctx, animation.ENCODE_OPTIONS + ("carriage",), "a scene")
             if len(ins) > 1:
                 raise click.UsageError("a scene is encoded on its own (one INPUT)")
             if ins[0].kind not in scene.MESH_KINDS:
@@ -146,8 +177,8 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
 
 
 @click.command(context_settings=CONTEXT, cls=GroupedCommand, groups={
-    FBA_IN: animation.DECODE_OPTIONS, "Scene options (.bifs / .nhnt -> .json / .bt)":
-    ("gpac_compat",)})
+    FBA_IN: animation.DECODE_OPTIONS, "Scene options (.bifs / .nhnt / .mp4 -> .json / .bt)":
+    ("gpac_compat",), "MP4 options (.mp4 -> frames)": ("frames",)})
 @click.argument("input", metavar="INPUT")
 @click.option("-o", "--output", required=True, metavar="FILE",
               help="Output file: .fap, .bap or .json for an FBA stream, .json or .bt for a scene "
@@ -173,10 +204,13 @@ def encode(ctx, inputs, output, bap_path, fap_quant, bap_quant, intra_period, kb
                                       "signalled in the stream).")
 @click.option("--gpac-compat", is_flag=True,
               help="Decode as GPAC does where it deviates (bifs.md).")
+@click.option("--frames", is_flag=True,
+              help="MP4: decode the animation track to frames (.json = frames JSON); without "
+                   "it .json/.bt get the scene (.fap/.bap always get the frames).")
 @input_format_option()
 @click.pass_context
 def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, strict, bap_steps,
-           gpac_compat, input_format):
+           gpac_compat, frames, input_format):
     """Decode an FBA stream into animation frames, or a BIFS stream into a scene.
 
     The output format comes from the extension of -o (.fap, .bap, .json; .json or .bt for a
@@ -200,6 +234,13 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
             if extra is not None:
                 check_output(extra, [input])
         inp = read_input(input, input_format, default="fba")
+        if inp.kind == "mp4":
+            refuse_options(ctx, ("strict",), "an MP4 file")
+            mp4.decode(inp, output, fmt, frames=frames, gpac_compat=gpac_compat,
+                       dialect=dialect, bap_out=bap_out, fap_out=fap_out,
+                       bap_dialect=bap_dialect, bap_steps=bap_steps)
+            return
+        refuse_options(ctx, ("frames",), f"{inp.format.description} (MP4 files only)")
         if inp.format.domain == SCENE:
             refuse_options(ctx, ("bap_out", "fap_out", "bap_dialect", "strict", "bap_steps"),
                            "a scene")
@@ -213,18 +254,24 @@ def decode(ctx, input, output, fmt, dialect, bap_out, fap_out, bap_dialect, stri
 
 
 @click.command(context_settings=CONTEXT)
-@click.argument("input", metavar="INPUT")
+@click.argument("input", metavar="INPUT", required=False)
 @click.option("--json", "as_json", is_flag=True,
               help="Machine-readable statistics on stdout: total_bits (= 8 x file size) and "
                    "groupings that each sum to it (FBA: by_kind, by_plane_type, by_stream, "
                    "by_group; scenes: by_part, by_node_type, by_field, ...).")
 @click.option("--plot", "plot_path", metavar="FILE.png",
-              help="Also draw bits per frame over time (intra planes marked) as PNG "
-                   "(FBA streams).")
+              help="Also draw a PNG: FBA: bits per frame over time (intra planes marked) and "
+                   "per FAP/BAP group; scene: bits per node type and field; MP4: per track, "
+                   "and the animation's bits per frame and group.")
 @click.option("--strict", is_flag=True, help="Decode strictly (see 'decode --help').")
+@click.option("--compare", "compare_paths", nargs=2, metavar="A B",
+              help="Set two encodings side by side (size, frames, kbit/s) instead of INPUT; "
+                   "with --source also their reconstruction error.")
+@click.option("--source", "source_path", metavar="FRAMES",
+              help="With --compare: the original frames (.fap, .bap, frames JSON).")
 @input_format_option()
 @click.pass_context
-def stats(ctx, input, as_json, plot_path, strict, input_format):
+def stats(ctx, input, as_json, plot_path, strict, compare_paths, source_path, input_format):
     """Show where the bits of an FBA stream or a BIFS scene go.
 
     FBA: frames, duration, bit-rate, bits per frame (min / median / max over coded planes),
@@ -237,14 +284,30 @@ def stats(ctx, input, as_json, plot_path, strict, input_format):
       fbacodec stats anger.fba
       fbacodec stats anger.fba --json | python3 -m json.tool
       fbacodec stats anger.fba --plot anger-bits.png
-      fbacodec stats face.bifs
+      fbacodec stats face.bifs --plot face-bits.png
+      fbacodec stats scene.mp4 --json
+      fbacodec stats --compare q1.fba q8.mp4 --source anger.fap
     """
     with reporting():
+        if compare_paths:
+            if input is not None:
+                raise click.UsageError("give either INPUT or --compare A B")
+            refuse_options(ctx, ("plot_path", "strict", "input_format"), "--compare")
+            from .compare import compare
+            compare(compare_paths, source_path, as_json)
+            return
+        if input is None:
+            raise click.UsageError("missing INPUT (or --compare A B)")
+        refuse_options(ctx, ("source_path",), "stats without --compare")
         if plot_path is not None:
             check_output(plot_path, [input], "plot")
             if plot_path == "-" and as_json:
                 raise click.UsageError("--json and --plot - both want stdout")
         inp = read_input(input, input_format, default="fba")
+        if inp.kind == "mp4":
+            refuse_options(ctx, ("strict",), "an MP4 file")
+            mp4.stats(inp, as_json=as_json, plot_path=plot_path)
+            return
         if inp.format.domain == SCENE:
             refuse_options(ctx, ("strict",), "a scene")
             scene.stats(inp, as_json=as_json, plot_path=plot_path)

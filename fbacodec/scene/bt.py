@@ -46,7 +46,8 @@ The InitialObjectDescriptor block is parsed generically into ``BtDocument.iod`` 
 a ``"_type"`` key, lists for ``[...]``); its scene ES_Descriptor's ``BIFSConfig`` /
 ``BIFSv2Config`` becomes ``BtDocument.config``, with MP4Box's overrides applied (bifs.md §1:
 ``nodeIDbits = max(given, bitsize(max node ID), 1)``, ``routeIDbits = bitsize(max route ID)``;
-``pixelMetric`` absent means TRUE, as MP4Box assumes).  Without a BIFSConfig block
+``pixelMetric`` absent means FALSE, as MP4Box does on the GPAC suite; descriptor field names
+are case-insensitive, as in GPAC: ``esdescr``, ``es_id``).  Without a BIFSConfig block
 ``BtDocument.config`` is None and the stream gets ``BifsConfig()`` with the same nodeIDbits and
 routeIDbits rules.  The stream timescale is the SLConfigDescriptor's ``timeStampResolution`` if
 given, else 1000.
@@ -65,11 +66,12 @@ from ..errors import EncodeError, FormatWarning, ParseError
 from ..float32 import format_float32, format_float32_array, to_float32
 from ..limits import LimitError, Limits, resolve
 from ..bifs import nodetables as nt
+from ..bifs.coding import proto_node_def
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage)
+                    SceneReplace, SFImage, IS, Proto, ProtoField)
 
 __all__ = ["BtDocument", "read_bt", "write_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -79,6 +81,7 @@ INT32_MIN, INT32_MAX = -(1 << 31), (1 << 31) - 1
 # at most 10 digits: a longer N<k> is an ordinary name (its ID could not fit nodeIDbits anyway)
 _AUTO_NODE = re.compile(r"N(\d{1,10})\Z")
 _AUTO_ROUTE = re.compile(r"R(\d{1,10})\Z")
+_NO_AUTO = re.compile(r"(?!)(\d)")
 # atomic group: no backtracking (a long run of digits that fails to match stays linear)
 _NUMBER = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|(?>\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\Z")
 _INT = re.compile(r"[+-]?(?:0[xX][0-9a-fA-F]+|\d+)\Z")
@@ -162,8 +165,11 @@ class _Tok:
 # --- ID assignment ---------------------------------------------------------------------------
 
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err) -> tuple[dict[str, int], dict[str, int]]:
-    """DEF name -> ID for nodes and for routes (see the module docstring)."""
+                err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+    """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
+    MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
+    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
+    (IDs given so far) + 1."""
     fixed = {}
     for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
@@ -184,6 +190,19 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
         for t in names:
             if t.text in fixed:
                 take(t.text, fixed[t.text], t, pragma=True)
+        if mp4box and auto is _AUTO_NODE:
+            for t in names:
+                if t.text in out:
+                    continue
+                m = auto.match(t.text)
+                if m and int(m.group(1)) >= 1 and int(m.group(1)) + 1 not in taken:
+                    take(t.text, int(m.group(1)) + 1, t)
+                    continue
+                num = len(out) + 1
+                while num in taken:
+                    num += 1
+                take(t.text, num, t)
+            return out
         for t in names:
             m = auto.match(t.text)
             if t.text not in out and m:
@@ -196,10 +215,18 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 take(t.text, nxt, t)
         return out
 
-    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _AUTO_ROUTE, "route")
+    # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); GPAC's dumps name
+    # them R0, R1, ... in that same order
+    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _NO_AUTO, "route")
 
 
 # --- parser ----------------------------------------------------------------------------------
+
+def _node_def(node: Node) -> nt.NodeDef:
+    """The field table of ``node`` (its PROTO's interface for an instance)."""
+    return proto_node_def(node.proto) if node.proto is not None else nt.node_def(node.type)
+
 
 def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
     if ndt is None or ndt == "SFWorldNode":
@@ -207,8 +234,20 @@ def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
     return any(m["ndt"] == ndt for m in nt.node_def(node_type).ndt_membership)
 
 
+# object descriptor commands (UPDATE OD, REMOVE ESD, ...): they belong to the OD stream
+_OD_COMMAND_TARGETS = frozenset(("OD", "ESD", "IPMPD", "IPMPDX"))
+_EMPTY_DEFAULT = {"SFBool": "FALSE", "SFString": '""', "SFURL": '""', "SFNode": "NULL",
+                  "SFImage": "0 0 0", "SFVec2f": "0 0", "SFVec3f": "0 0 0", "SFColor": "0 0 0",
+                  "SFRotation": "0 0 1 0", "SFVec4f": "0 0 0 0"}
+_EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "eventIn",
+                  "eventOut": "eventOut", "inputOnly": "eventIn", "outputOnly": "eventOut",
+                  "initializeOnly": "field", "inputOutput": "exposedField"}
+
+
 class _Parser:
-    def __init__(self, text: str, source: str, limits: Limits | None = None):
+    def __init__(self, text: str, source: str, limits: Limits | None = None,
+                 mp4box: bool = False):
+        self.mp4box = mp4box
         self.source = source
         self.text = text
         self.n = len(text)
@@ -223,6 +262,12 @@ class _Parser:
         self.max_route_id = 0
         self.vrml = False
         self.pending_routes: list[Route] = []       # ROUTEs met inside node bodies
+        self.warned_od = False                      # OD commands skipped (one warning)
+        self.deferred_buffers: list = []            # command buffers with forward references
+        self.protos: dict[str, Proto] = {}          # PROTOs declared so far, by name
+        self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
+        self.scene_protos: list[Proto] = []
+        self.od_only_block = False
         self.node_ids, self.route_ids = self._prepass()
 
     # positions and errors
@@ -280,6 +325,25 @@ class _Parser:
             return _Tok("num", word, pos, m.end())
         return _Tok("word", word, pos, m.end())
 
+    def _proto_body_end(self, pos: int) -> int:
+        """After ``PROTO``: the end of ``name [ interface ] { body }`` (or where it stops
+        making sense; the parser reports the error)."""
+        t = self.scan(pos)                          # the name
+        for opener, closer in (("[", "]"), ("{", "}")):
+            t = self.scan(t.end)
+            if t.kind != "punct" or t.text != opener:
+                return t.pos
+            depth = 1
+            while depth:
+                t = self.scan(t.end)
+                if t.kind == "eof":
+                    return t.pos
+                if t.kind == "punct" and t.text in "[{":
+                    depth += 1
+                elif t.kind == "punct" and t.text in "]}":
+                    depth -= 1
+        return t.end
+
     def _prepass(self) -> tuple[dict[str, int], dict[str, int]]:
         """DEF names in text order (node and route IDs depend on all of them, so they are found
         first, by one regular-expression pass over the text) and the ids pragma."""
@@ -288,7 +352,7 @@ class _Parser:
         pragmas: list[tuple[str, int, _Tok]] = []
         distinct: set[str] = set()
         text, n, pos = self.text, self.n, 0
-        ahead = {'"': -1, "#": -1, "DEF": -1}    # next occurrence of each (str.find: memchr fast)
+        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1}   # next occurrence (str.find)
         while True:
             for key, at in ahead.items():
                 if at < pos:
@@ -317,6 +381,13 @@ class _Parser:
                                              f"NAME=ID", tok)
                         pragmas.append((name, int(num), tok))
                 continue
+            if text.startswith("PROTO", i):
+                pos = i + 5
+                if (not i or text[i - 1] in _TOKEN_BOUNDARY) and (pos >= n or
+                                                                 text[pos] in _TOKEN_BOUNDARY):
+                    # a PROTO body numbers its own DEFs (proto_declaration): skip past it
+                    pos = self._proto_body_end(pos)
+                continue
             pos = i + 3
             if (i and text[i - 1] not in _TOKEN_BOUNDARY) or (pos < n and
                                                               text[pos] not in _TOKEN_BOUNDARY):
@@ -325,13 +396,18 @@ class _Parser:
             if name.kind != "word":
                 continue
             nxt = self.scan(name.end)
-            (route_names if nxt.kind == "word" and nxt.text == "ROUTE" else node_names).append(
-                name)
+            # "DEF R ROUTE ..." or GPAC's "INSERT ROUTE DEF R ..." name a route
+            before = text[max(0, i - 40):i].rstrip()
+            after_route = before.endswith("ROUTE") and (len(before) == 5 or
+                                                        before[-6] in _TOKEN_BOUNDARY)
+            is_route = (nxt.kind == "word" and nxt.text == "ROUTE") or after_route
+            (route_names if is_route else node_names).append(name)
             if name.text not in distinct:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
-        return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok))
+        return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
+                           self.mp4box)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -426,6 +502,8 @@ class _Parser:
             return self.float32(what)
         if ftype == "SFTime":
             return self.number(what)
+        if ftype == "SFColor" and self.peek().kind == "word" and self.peek().text[:1] == "$":
+            return self.hex_color(what)
         if ftype in nt.NCOMP:
             n = nt.NCOMP[ftype]
             return tuple(self.float32(f"{what}, {ftype} component {i + 1} of {n}")
@@ -435,10 +513,18 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a string ({what})")
             self.next()
-            return t.text
+            # MP4Box's loader skips the blanks after an opening quote (suite:
+            # bifs-2D-interactivity-touchsensor-move_over, " Mouse has " -> "Mouse has ")
+            return t.text.lstrip(" \t") if self.mp4box else t.text
         if ftype == "SFURL":
             t = self.peek()
             if t.kind == "num":
+                return ODUrl(self._od_id(t, t.text, what))
+            if t.kind == "word" and t.text[:3].lower() == "od:":
+                # GPAC's unquoted OD reference: url [od:10]
+                return ODUrl(self._od_id(t, t.text[3:], what))
+            if t.kind == "str" and re.fullmatch(r"\d+", t.text):
+                # MP4Box codes a quoted all-digit URL as an OD ID (suite: url "5" -> OD 5)
                 return ODUrl(self._od_id(t, t.text, what))
             if t.kind != "str":
                 raise self.expected(f"a URL string or OD ID ({what})")
@@ -450,7 +536,65 @@ class _Parser:
             return self.sf_image(what)
         if ftype == "SFNode":
             return self.sf_node(ndt, what)
+        if ftype == "SFCommandBuffer":
+            return self.command_buffer(what)
         raise self.error(f"field type {ftype} is not supported ({what})")
+
+    def hex_color(self, what: str) -> tuple:
+        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1]."""
+        t = self.next()
+        if not re.fullmatch(r"\$[0-9A-Fa-f]{6}", t.text):
+            raise self.expected(f"a colour $RRGGBB ({what})", t)
+        v = int(t.text[1:], 16)
+        return tuple(to_float32(((v >> sh) & 0xFF) / 255.0) for sh in (16, 8, 0))
+
+    def command_buffer(self, what: str) -> list:
+        """SFCommandBuffer (Conditional.buffer, InputSensor.buffer): ``{ commands }``.  A buffer
+        that names a node DEF'd further on (GPAC's "non-linear parsing") is read again at the
+        end of the text."""
+        start = self.mark()
+        try:
+            return self._command_buffer_now(what)
+        except ParseError as e:
+            if "is not defined in this text" not in str(e) and "undefined" not in str(e):
+                raise
+        self.rewind(start)
+        self.skip_balanced()
+        cmds: list = []
+        self.deferred_buffers.append((cmds, start, what))
+        return cmds
+
+    def parse_deferred_buffers(self) -> None:
+        end = self.mark()
+        while self.deferred_buffers:
+            cmds, start, what = self.deferred_buffers.pop(0)
+            self.rewind(start)
+            cmds.extend(self._command_buffer_now(what))
+        self.rewind(end)
+
+    def mark(self) -> int:
+        """The text position of the current token (for :meth:`rewind`)."""
+        return self.peek().pos
+
+    def rewind(self, pos: int) -> None:
+        self.buf = []
+        self.pos = pos
+
+    def _command_buffer_now(self, what: str) -> list:
+        self.expect_punct("{", f"opening the command buffer ({what})")
+        cmds: list = []
+        scope, pending = self.scope, self.pending_routes
+        self.pending_routes = []
+        try:
+            while not self.is_punct("}"):
+                if self.peek().kind == "eof":
+                    raise self.expected(f"'}}' closing the command buffer ({what})")
+                self.scope = set()
+                self.command(cmds)
+        finally:
+            self.scope, self.pending_routes = scope, pending
+        self.next()
+        return cmds
 
     def _od_id(self, tok: _Tok, text: str, what: str, consumed: bool = False) -> int:
         if not consumed:
@@ -603,7 +747,7 @@ class _Parser:
             if node is None:
                 raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
                                  f"before", nt_)
-            if not _node_in_ndt(node.type, ndt):
+            if node.proto is None and not _node_in_ndt(node.type, ndt):
                 raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
                                  f"(expects {ndt})", nt_)
             return node
@@ -616,19 +760,29 @@ class _Parser:
             name_tok = self.expect_word("a name after DEF")
         t = self.expect_word(f"a node type ({what})")
         if t.text in ("PROTO", "EXTERNPROTO"):
-            raise self.error("PROTO not supported", t)
-        if not nt.is_known_node(t.text):
+            raise self.error("a PROTO declaration is not a node value", t)
+        proto = self.protos.get(t.text)
+        if proto is not None:
+            node, nd = Node(t.text, proto=proto), proto_node_def(proto)
+        elif not nt.is_known_node(t.text):
             raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
                              f"{', '.join(sorted(nt.known_nodes()))}", t)
-        if not _node_in_ndt(t.text, ndt):
+        elif not _node_in_ndt(t.text, ndt):
             raise self.error(f"node {t.text} is not valid in {what} (expects {ndt})", t)
-        nd = nt.node_def(t.text)
-        node = Node(t.text)
+        else:
+            node, nd = Node(t.text), nt.node_def(t.text)
         if name_tok is not None:
             name = name_tok.text
             if name in self.scope:
                 raise self.error(f"name {name!r} is DEF'd twice", name_tok)
-            node.node_id = self.node_ids[name]
+            if self.proto_stack:
+                # a PROTO body numbers its DEF'd nodes from 1 in text order
+                ids = self.proto_node_ids
+                if name not in ids:
+                    ids[name] = len(ids) + 1
+                node.node_id = ids[name]
+            else:
+                node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
         self.nodes += 1
@@ -649,12 +803,15 @@ class _Parser:
                 self.pending_routes.append(self.route_statement())
                 continue
             if ft.text in ("PROTO", "EXTERNPROTO"):
-                raise self.error("PROTO not supported", ft)
+                raise self.error("a PROTO cannot be declared inside a node", ft)
             self.next()
             fd = _field_of(nd, ft.text)
             if fd is None:
                 raise self.error(f"unknown field {ft.text!r} of node {t.text}; expected one of "
                                  f"{', '.join(f.name for f in nd.fields)}", ft)
+            if self.is_word("IS"):
+                node.fields[fd.name] = self.is_binding(fd, t.text)
+                continue
             if fd.event in ("eventIn", "eventOut"):
                 raise self.error(f"{t.text}.{fd.name} is an {fd.event} and cannot have a value", ft)
             if fd.name in node.fields:
@@ -688,7 +845,7 @@ class _Parser:
     def field_ref(self, node: Node, name: str, what: str) -> nt.FieldDef:
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word(f"a field name of {node.type}")
-        fd = _field_of(nt.node_def(node.type), ft.text)
+        fd = _field_of(_node_def(node), ft.text)
         if fd is None:
             raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
         return fd
@@ -706,18 +863,24 @@ class _Parser:
         self.expect_punct("]", "closing the index")
         return v
 
-    def route_statement(self) -> Route:
+    def route_statement(self, route_done: bool = False) -> Route:
         rid = name = None
         if self.is_word("DEF"):
             self.next()
             nt_ = self.expect_word("a route name")
             name = nt_.text
-            rid = self.route_ids[name]
+            if self.proto_stack:
+                # a PROTO body numbers its DEF'd routes from 1 in text order
+                ids = self.proto_route_ids
+                rid = ids.setdefault(name, len(ids) + 1)
+            else:
+                rid = self.route_ids[name]
             self.max_route_id = max(self.max_route_id, rid)
             m = _AUTO_ROUTE.match(name)
             if m and int(m.group(1)) + 1 == rid:
                 name = None
-        self.expect_keyword("ROUTE")
+        if not route_done:
+            self.expect_keyword("ROUTE")
         out_node, out_field = self.route_end("eventOut")
         self.expect_keyword("TO")
         in_node, in_field = self.route_end("eventIn")
@@ -727,7 +890,7 @@ class _Parser:
         name, node, t = self.typed_ref(f"route {kind}")
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word(f"a field name of {node.type}")
-        nd = nt.node_def(node.type)
+        nd = _node_def(node)
         fname = ft.text
         if not nd.has_field(fname):
             base = fname
@@ -747,6 +910,8 @@ class _Parser:
 
     def route_id_ref(self) -> int:
         t = self.expect_word("a route name")
+        if self.proto_stack and t.text in getattr(self, "proto_route_ids", {}):
+            return self.proto_route_ids[t.text]
         if t.text in self.route_ids:
             return self.route_ids[t.text]
         m = _AUTO_ROUTE.match(t.text)
@@ -769,14 +934,19 @@ class _Parser:
             if t.kind == "eof":
                 break
             if t.kind == "word" and t.text in ("AT", "RAP"):
-                aus.append(self.at_block())
+                au = self.at_block()
+                if au.commands or not self.od_only_block:
+                    aus.append(au)
                 continue
             if t.kind == "word" and (t.text == "ROUTE" or (t.text == "DEF" and
                                                             self.is_word("ROUTE", 2))):
                 top_routes.append(self.route_statement())
                 continue
             if t.kind == "word" and t.text in ("PROTO", "EXTERNPROTO"):
-                raise self.error("PROTO not supported")
+                if roots:
+                    raise self.error("PROTO declarations must come before the scene node")
+                self.scene_protos.append(self.proto_declaration())
+                continue
             if t.kind == "word" and t.text in ("InitialObjectDescriptor", "ObjectDescriptor"):
                 raise self.error(f"{t.text} must come first")
             if t.kind != "word":
@@ -785,6 +955,7 @@ class _Parser:
                 raise self.error("the scene node must come before the AT blocks")
             first_root_tok = first_root_tok or t
             roots.append(self.node(None, "the scene"))
+        self.parse_deferred_buffers()
         top_routes = self.pending_routes + top_routes
         self.pending_routes = []
         root = None
@@ -802,8 +973,19 @@ class _Parser:
                 root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
         stream = doc.stream
         if root is not None or top_routes:
-            stream.access_units.append(AccessUnit(0, [SceneReplace(root, top_routes)], True))
+            stream.access_units.append(AccessUnit(
+                0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)
+        # MP4Box makes one access unit of the commands of one time: an "AT 0" block after the
+        # scene joins the scene's AU (suite: bifs-2D-viewport-simple)
+        merged: list[AccessUnit] = []
+        for au in stream.access_units:
+            if merged and merged[-1].time == au.time:
+                merged[-1].commands.extend(au.commands)
+                merged[-1].is_rap = merged[-1].is_rap or au.is_rap
+            else:
+                merged.append(au)
+        stream.access_units[:] = merged
         doc.names = dict(self.node_ids)
         doc.route_names = dict(self.route_ids)
         max_id = max(self.node_ids.values(), default=0)
@@ -819,6 +1001,148 @@ class _Parser:
         else:       # MP4Box's defaults for a scene without BIFSConfig
             stream.config = BifsConfig(node_id_bits=need_bits, route_id_bits=max_rid.bit_length())
         return doc
+
+    # PROTOs (docs/bifs-nodes.md)
+    def proto_declaration(self) -> Proto:
+        """``PROTO Name [ interface ] { body }`` or ``EXTERNPROTO Name [ interface ] urls``.
+        PROTO IDs are given in declaration order from 1 (MP4Box: protoIDbits = bitsize of
+        the count)."""
+        kw = self.next()
+        extern = kw.text == "EXTERNPROTO"
+        nt_ = self.expect_word(f"a name after {kw.text}")
+        if nt.is_known_node(nt_.text):
+            raise self.error(f"PROTO name {nt_.text!r} is already a node type", nt_)
+        self.next_proto_id = getattr(self, "next_proto_id", 0) + 1
+        proto = Proto(self.next_proto_id, nt_.text)
+        self.expect_punct("[", f"opening the interface of {nt_.text}")
+        while not self.is_punct("]"):
+            et = self.expect_word("an event type (field, exposedField, eventIn, eventOut)")
+            ev = _EVENT_ALIASES.get(et.text)
+            if ev is None:
+                raise self.expected("field, exposedField, eventIn or eventOut", et)
+            tt = self.expect_word("a field type")
+            if tt.text not in nt.FIELD_TYPE_CODES:
+                raise self.error(f"unknown field type {tt.text!r} in PROTO {nt_.text}", tt)
+            fn = self.expect_word("a field name")
+            pf = ProtoField(fn.text, tt.text, ev)
+            if ev in ("field", "exposedField"):
+                fd = proto_node_def(Proto(0, nt_.text, [pf])).fields[0]
+                nxt = self.peek()
+                if extern and (self.is_punct("]") or (nxt.kind == "word"
+                                                      and nxt.text in _EVENT_ALIASES)):
+                    # an EXTERNPROTO field without a default: the type's empty value
+                    pf.default = nt.parse_default(tt.text, "[]" if tt.text.startswith("MF")
+                                                  else _EMPTY_DEFAULT.get(tt.text, "0"))
+                else:
+                    pf.default = self.field_value(fd, f"{nt_.text}.{fn.text}")
+            proto.fields.append(pf)
+        self.next()
+        if extern:
+            fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
+            a, b, c = self.peek(), self.peek(1), self.peek(2)
+            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
+                    and not c.text and a.end == b.pos and b.end == c.pos:
+                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
+                # empty strings
+                self.next()
+                self.next()
+                self.next()
+                w = b.text
+                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
+                                     if w[:3].lower() == "od:" else w]
+            else:
+                proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
+                                     if self.is_punct("[") else
+                                     [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
+            del fd
+            self.protos[proto.name] = proto
+            return proto
+        # the name is bound after the body: inside it, the name is still an earlier PROTO's
+        # (GPAC's dumps name several PROTOs "Proto0": bifs-proto-multiple_dec.bt)
+        self.expect_punct("{", f"opening the body of PROTO {nt_.text}")
+        pending, self.pending_routes = self.pending_routes, []
+        outer_deferred, self.deferred_buffers = self.deferred_buffers, []
+        # a PROTO body has its own DEF names
+        outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
+                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
+        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested)
+        (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
+         self.proto_route_ids) = {}, set(), 0, {}, {}
+        self.proto_stack.append(proto)
+        try:
+            while not self.is_punct("}"):
+                t = self.peek()
+                if t.kind == "eof":
+                    raise self.expected(f"'}}' closing PROTO {nt_.text}")
+                if t.kind == "word" and t.text in ("PROTO", "EXTERNPROTO"):
+                    proto.protos.append(self.proto_declaration())
+                elif t.kind == "word" and (t.text == "ROUTE" or (t.text == "DEF" and
+                                                                  self.is_word("ROUTE", 2))):
+                    self.pending_routes.append(self.route_statement())
+                else:
+                    proto.body.append(self.sf_node("SFWorldNode", f"PROTO {nt_.text}",
+                                                   allow_null=False))
+            self.next()
+            # buffers that name the body's later nodes/routes: read in the body's scope
+            self.parse_deferred_buffers()
+            proto.routes = self.pending_routes
+        finally:
+            self.deferred_buffers = outer_deferred
+            self.proto_stack.pop()
+            self.pending_routes = pending
+            (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
+             self.proto_route_ids) = outer
+        self.protos[proto.name] = proto
+        return proto
+
+    def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:
+        t = self.next()                                          # IS
+        if not self.proto_stack:
+            raise self.error(f"IS outside a PROTO body ({ntype}.{fd.name})", t)
+        proto = self.proto_stack[-1]
+        pt = self.expect_word(f"an interface field of PROTO {proto.name}")
+        try:
+            pf = proto.field(pt.text)
+        except KeyError:
+            raise self.error(f"PROTO {proto.name} has no interface field {pt.text!r}",
+                             pt) from None
+        if pf.type != fd.type and not (pf.type in ("MFString", "MFURL")
+                                       and fd.type in ("MFString", "MFURL")):
+            raise self.error(f"{ntype}.{fd.name} ({fd.type}) IS {pt.text} ({pf.type}): the "
+                             f"types differ", pt)
+        return IS(pf.name)
+
+    def skip_od_command(self, t: _Tok) -> None:
+        """``UPDATE OD [...]``, ``REMOVE ESD [...]``, ...: object descriptor commands belong to
+        the OD stream, not to the BIFS stream; read past them (one warning per document)."""
+        target = self.next()
+        if not self.warned_od:
+            self.warned_od = True
+            warnings.warn(f"{self.source}:{self.line_col(t.pos)[0]}: {t.text} {target.text} and "
+                          f"other object "
+                          f"descriptor commands belong to the OD stream; skipped",
+                          FormatWarning, stacklevel=4)
+        # up to its bracketed list: "REMOVE ESD FROM 10 [20]", "UPDATE OD [ ... ]"
+        for _ in range(4):
+            if self.is_punct("["):
+                break
+            self.next()
+        self.skip_balanced()
+
+    def skip_balanced(self) -> None:
+        """Read past one value: a word/number/string, or a bracketed/braced group."""
+        t = self.next()
+        if t.kind != "punct" or t.text not in "[{":
+            return
+        depth = 1
+        while depth:
+            t = self.next()
+            if t.kind == "eof":
+                raise self.expected("a closing bracket", t)
+            if t.kind == "punct" and t.text in "[{":
+                depth += 1
+            elif t.kind == "punct" and t.text in "]}":
+                depth -= 1
 
     def at_block(self) -> AccessUnit:
         rap = False
@@ -839,12 +1163,21 @@ class _Parser:
             raise self.error("AT ... IN <stream> (several streams) is not supported")
         self.expect_punct("{", "opening the AT block")
         cmds: list = []
+        skipped = False
         while not self.is_punct("}"):
             if self.peek().kind == "eof":
                 raise self.expected("'}' closing the AT block")
+            if skipped and not cmds and (self.is_word("RAP") or self.is_word("AT")):
+                # GPAC's dumps leave a block of OD commands unclosed before the next block
+                self.od_only_block = True
+                return AccessUnit(time, cmds, rap)
             self.scope = set()
+            n = len(cmds)
             self.command(cmds)
+            skipped = skipped or len(cmds) == n
         self.next()
+        # a block of OD commands only makes no BIFS access unit
+        self.od_only_block = skipped and not cmds
         return AccessUnit(time, cmds, rap)
 
     def command(self, cmds: list) -> None:
@@ -881,7 +1214,7 @@ class _Parser:
             cmds.append(GlobalQuantizer(self.sf_node("SFWorldNode", "GLOBALQP")))
         elif w == "MULTIPLEREPLACE":
             name, node, _ = self.typed_ref("MULTIPLEREPLACE")
-            nd = nt.node_def(node.type)
+            nd = _node_def(node)
             self.expect_punct("{", "after the MULTIPLEREPLACE node name")
             values: dict[str, Any] = {}
             while not self.is_punct("}"):
@@ -905,6 +1238,10 @@ class _Parser:
                 vals[pos] = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
             self.next()
             cmds.append(MultipleIndexedReplace(node.node_id, fd.name, vals))
+        elif w in ("UPDATE", "REMOVE") and self.peek().kind == "word" and \
+                self.peek().text in _OD_COMMAND_TARGETS:
+            self.skip_od_command(t)
+            return
         elif w in ("XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE"):
             raise self.error(f"command {w} is not supported", t)
         else:
@@ -962,6 +1299,10 @@ class _Parser:
                                                                           f"{fd.name}")))
 
     def insert(self, cmds: list, append: bool) -> None:
+        if not append and self.is_word("ROUTE") and self.is_word("DEF", 1):
+            self.next()                 # GPAC's "INSERT ROUTE DEF name a.b TO c.d"
+            cmds.append(RouteInsert(self.route_statement(route_done=True)))
+            return
         if not append and (self.is_word("ROUTE") or (self.is_word("DEF") and
                                                       self.is_word("ROUTE", 2))):
             cmds.append(RouteInsert(self.route_statement()))
@@ -977,18 +1318,18 @@ class _Parser:
         self.expect_punct(".", f"after node name {name}")
         ft = self.expect_word("a field name")
         pos = -1 if append else self.index()
-        if ft.text == "children" and (at or node is None or not nt.node_def(node.type).has_field(
+        if ft.text == "children" and (at or node is None or not _node_def(node).has_field(
                 "children")):
             # NodeInsert into the target's child list.  GPAC's own dump can print this for a node
             # without a "children" field (fba_body_dec.bt), so the field is not checked here.
             ndt = None
-            if node is not None and nt.node_def(node.type).has_field("children"):
-                ndt = nt.node_def(node.type).field("children").ndt
+            if node is not None and _node_def(node).has_field("children"):
+                ndt = _node_def(node).field("children").ndt
             cmds.append(NodeInsert(nid, self.sf_node(ndt, f"INSERT into {name}.children"), pos))
             return
         if node is None:
             raise self.error(f"node {name!r} is not defined in this text", t)
-        fd = _field_of(nt.node_def(node.type), ft.text)
+        fd = _field_of(_node_def(node), ft.text)
         if fd is None:
             raise self.error(f"unknown field {ft.text!r} of node {node.type} ({name})", ft)
         self._need_mf(fd, node)
@@ -1072,11 +1413,24 @@ def _find_key(obj: Any, key: str) -> Any:
     return None
 
 
+def _ci(d: Any, key: str, default: Any = None) -> Any:
+    """``d[key]`` with GPAC's case-insensitive descriptor field names (``esdescr``, ``es_id``)."""
+    if not isinstance(d, dict):
+        return default
+    if key in d:
+        return d[key]
+    k = key.lower()
+    for name, v in d.items():
+        if isinstance(name, str) and name.lower() == k:
+            return v
+    return default
+
+
 def _scene_es(iod: dict) -> dict | None:
-    for es in iod.get("esDescr", []) or []:
+    for es in _ci(iod, "esDescr", []) or []:
         if isinstance(es, dict):
-            dc = es.get("decConfigDescr")
-            if isinstance(dc, dict) and dc.get("streamType", 3) == 3:
+            dc = _ci(es, "decConfigDescr")
+            if isinstance(dc, dict) and _ci(dc, "streamType", 3) == 3:
                 return es
     return None
 
@@ -1084,15 +1438,15 @@ def _scene_es(iod: dict) -> dict | None:
 def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
                      p: _Parser) -> BifsConfig | None:
     es = _scene_es(iod)
-    dc = es.get("decConfigDescr", {}) if es else {}
-    dsi = dc.get("decSpecificInfo") if isinstance(dc, dict) else None
+    dc = _ci(es, "decConfigDescr", {}) if es else {}
+    dsi = _ci(dc, "decSpecificInfo") if isinstance(dc, dict) else None
     if not isinstance(dsi, dict):
         return None         # e.g. a wrapper whose config comes from a muxInfo file
-    oti = dc.get("objectTypeIndication", 1) if isinstance(dc, dict) else 1
+    oti = _ci(dc, "objectTypeIndication", 1) if isinstance(dc, dict) else 1
     version = 2 if oti == 2 or dsi.get("_type") == "BIFSv2Config" else 1
 
     def get(key: str, default: Any, kind: type) -> Any:
-        v = dsi.get(key, default)
+        v = _ci(dsi, key, default)
         if kind is bool and isinstance(v, int) and not isinstance(v, bool) and v in (0, 1):
             v = bool(v)
         if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
@@ -1108,7 +1462,8 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
         use_3d_mesh_coding=get("use3DMeshCoding", False, bool),
         use_predictive_mf_field=get("usePredictiveMFField", False, bool),
         is_command_stream=get("isCommandStream", True, bool),
-        pixel_metric=get("pixelMetric", True, bool),
+        # MP4Box's BIFSConfig default is pixelMetric false (suite scenes without the key)
+        pixel_metric=get("pixelMetric", False, bool),
         pixel_width=get("pixelWidth", 0, int),
         pixel_height=get("pixelHeight", 0, int),
     )
@@ -1117,13 +1472,41 @@ def _config_from_iod(iod: dict, need_bits: int, route_bits: int,
     return cfg
 
 
-def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None) -> BtDocument:
+def _drop_if0(text: str) -> str:
+    """GPAC's BT preprocessor: ``#if 0`` ... ``#endif`` lines are left out (blanked, so that
+    line numbers stay).  Other ``#`` lines are comments anyway."""
+    out = []
+    depth = 0
+    for line in text.split("\n"):
+        t = line.strip()
+        if depth:
+            if t.startswith("#if"):
+                depth += 1
+            elif t.startswith("#endif"):
+                depth -= 1
+            out.append("")
+            continue
+        if re.match(r"#if\s+0\b", t):
+            depth = 1
+            out.append("")
+            continue
+        out.append(line)
+    return "\n".join(out)
+
+
+def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
+            mp4box: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
     beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
     limits = resolve(limits)
     if text.startswith("\ufeff"):
         text = text[1:]
-    p = _Parser(text, source, limits)
+    # mp4box: read as MP4Box's loader does (its node numbering, blanks after an opening quote
+    # dropped), for byte-exact encoding of sources; the default reads GPAC's dumps, N<k> =
+    # ID k+1, back to their bitstream IDs, and keeps every string as written
+    if "#if" in text:
+        text = _drop_if0(text)
+    p = _Parser(text, source, limits, mp4box)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()
@@ -1144,6 +1527,9 @@ class _Writer:
         self.route_names: dict[int, str] = {}
         self.name_ids: dict[str, int] = {}        # node names written -> their ID
         self.route_name_ids: dict[str, int] = {}
+        self.types: dict[int, str] = {}           # node ID -> type (commands in buffers)
+        self.route_def_order: list[tuple[str, int]] = []
+        self.collect = lambda node, seen: None
 
     def route_name(self, route_id: int) -> str:
         return self.route_names.get(route_id) or f"R{route_id - 1}"
@@ -1192,7 +1578,7 @@ class _Writer:
             head = f"DEF {name} {node.type}"
         if not nt.is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
-        nd = nt.node_def(node.type)
+        nd = _node_def(node)
         if not node.fields:
             self.lines.append(f"{pad}{prefix}{head} {{}}")
             return
@@ -1215,6 +1601,11 @@ class _Writer:
             for n in value:
                 self.node_text(n, indent + 1, "")
             self.lines.append(f"{pad}]")
+        elif fd.type == "SFCommandBuffer":
+            self.lines.append(f"{pad}{prefix}{{")
+            for c in value or []:
+                _command_text(self, c, self.types, self.collect, self.lines)
+            self.lines.append(f"{pad}}}")
         elif fd.is_mf:
             self.lines.append(f"{pad}{prefix}{mf_text(fd.sftype, value)}")
         else:
@@ -1228,6 +1619,7 @@ class _Writer:
             if own:
                 self.route_names[r.route_id] = own
             d = f"DEF {self.route_name(r.route_id)} "
+            self.route_def_order.append((self.route_name(r.route_id), r.route_id))
         return (f"{pad}{keyword.replace('ROUTE', d + 'ROUTE')} {self.name_of(r.out_node)}."
                 f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
 
@@ -1362,6 +1754,16 @@ def config_iod(config: BifsConfig, iod: dict | None = None) -> dict:
     return iod
 
 
+def _refuse_protos(stream: BifsStream, what: str) -> None:
+    """Writing PROTO declarations and instances is not done yet: say so rather than drop
+    them."""
+    for au in stream.access_units:
+        for c in au.commands:
+            if getattr(c, "protos", None):
+                raise EncodeError(f"writing PROTOs ({c.protos[0].name}, ...) as {what} is not "
+                                  f"supported yet")
+
+
 def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | None = None,
              names: dict[str, int] | None = None, iod: dict | None = None) -> str:
     """The stream as BT text in MP4Box's dump style (see the module docstring).
@@ -1378,6 +1780,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         iod = iod if iod is not None else doc_or_stream.iod
     else:
         stream = doc_or_stream
+    _refuse_protos(stream, "BT")
     id_names: dict[int, str] = {}
     for n, i in (names or {}).items():
         m = _AUTO_NODE.match(n)
@@ -1404,6 +1807,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
                     if isinstance(x, Node):
                         collect(x, seen)
 
+    w.types, w.collect = types, collect          # for command buffers inside nodes
     aus = stream.access_units
     start = 0
     if (aus and aus[0].time == 0 and aus[0].is_rap and len(aus[0].commands) == 1
@@ -1445,9 +1849,16 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
             taken.add(nxt)
         if expect[n] != i:
             mismatch.append((n, i))
-    if mismatch:
+    # routes are numbered in text order whatever their names (see _assign_ids)
+    route_expect: dict[str, int] = {}
+    for n, i in w.route_def_order:
+        route_expect.setdefault(n, len(route_expect) + 1)
+    route_mismatch = [n for n, i in w.route_def_order if route_expect[n] != i]
+    if mismatch or route_mismatch:
         fixed = {}
-        for n, i in w.def_order:
+        for n, i in w.def_order if mismatch else ():
+            fixed.setdefault(n, i)
+        for n, i in w.route_def_order if route_mismatch else ():
             fixed.setdefault(n, i)
         out.append("# fbacodec:ids " + " ".join(f"{n}={i}" for n, i in fixed.items()))
     out.extend(body)

@@ -141,7 +141,8 @@ def test_dec_bt_reads_to_bitstream_ids():
     # without filling defaults the omitted field is found
     d = diff(src.stream, dec.stream, names=False, config=False)
     assert d is not None and "highLevelSelect" in d
-    assert dec.config.node_id_bits == 3 and dec.config.pixel_metric is True  # absent -> MP4Box
+    # absent -> false, as MP4Box: the dump omits pixelMetric because the DSI (18 20) has it 0
+    assert dec.config.node_id_bits == 3 and dec.config.pixel_metric is False
 
 
 def test_fba_face_def_dec_names_and_text_order_ids():
@@ -423,7 +424,7 @@ BAD = [
      "expected a number (Transform.translation, SFVec3f component 3 of 3), found 'children'"),
     ("Group { children [\n  USE NOPE\n] }", 2, 7, "USE of undefined name 'NOPE'"),
     ("Group { children [ Blob { } ] }", 1, 20, "unknown node type 'Blob'"),
-    ("PROTO X [ ] { }\nGroup { }", 1, 1, "PROTO not supported"),
+    ("PROTO X [ field SFFoo a 0 ] { }\nGroup { }", 1, 17, "unknown field type"),
     ("Group { }\n}", 2, 1, "expected a node, ROUTE or AT block, found '}'"),
     ('Group { children [ WorldInfo { title "abc } ] }', 1, 38, "unterminated string"),
     ("Group { children [ Face { fap Viseme { } } ] }", 1, 31,

@@ -617,11 +617,11 @@ class _Parser:
         if not (0 <= w < 4096 and 0 <= h < 4096 and 1 <= c <= 4):
             raise self.error(f"bad SFImage size {w} x {h} x {c} (width, height < 4096, 1..4 "
                              f"components) ({what})", t0)
-        if w * h > self.limits.max_mf_values:
-            raise self.limit("max_mf_values", w * h, f"SFImage pixels ({what})", t0)
         if w * h > (self.n - self.peek().pos + 1) // 2:     # a pixel takes 2 characters or more
             raise self.error(f"SFImage {w} x {h} needs {w * h} pixels, the file has fewer "
                              f"values left ({what})", t0)
+        if w * h > self.limits.max_mf_values:
+            raise self.limit("max_mf_values", w * h, f"SFImage pixels ({what})", t0)
         self.count_decoded(w * h * c, t0)
         out = bytearray()
         limit = 1 << (8 * c)

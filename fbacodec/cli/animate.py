@@ -10,6 +10,7 @@ from pathlib import Path
 import click
 
 from .common import CONTEXT, CliError, echo_json, read_input, reporting, write
+from .scene import model_input_options
 
 __all__ = ["animate", "demo_model_files", "load_model", "BUILTIN_MODELS"]
 
@@ -19,28 +20,33 @@ BUILTIN_MODELS = ("default", "default-face", "default-body", "synthetic-face", "
 OUTPUT_KINDS = ("glb", "png", "frames")
 
 
-def load_model(model: str):
-    """(BifsStream, description) of MODEL: a built-in name or a scene file."""
+def load_model(model: str, load_options: dict | None = None):
+    """(BifsStream, description) of MODEL: a built-in name, a scene file or a mesh model
+    (``load_options``: the mesh import's options, :data:`.scene.MODEL_OPTIONS`)."""
     from .. import models
+    from .scene import MESH_KINDS
+    options = {k: v for k, v in (load_options or {}).items() if v is not None}
+
+    def no_mesh_options(what: str) -> None:
+        if options:
+            raise click.UsageError(f"--{next(iter(options)).replace('_', '-')} applies to a "
+                                   f"mesh model (.glb, .gltf, .obj, .ply), not {what}")
+
+    if model in BUILTIN_MODELS:
+        no_mesh_options(f"the {model} model")
     if model in ("synthetic-face", "synthetic-body"):
         fn = models.synthetic_face if model == "synthetic-face" else models.synthetic_body
         return (fn(3000) if model == "synthetic-face" else fn()), f"the {model} model"
     if model in ("default", "default-face", "default-body"):
-        default_model = getattr(models, "default_model", None)
-        if default_model is not None:
-            m = default_model(model)
-            stream = m[0] if isinstance(m, tuple) else getattr(m, "stream", m)
-            return stream, f"the {model} model"
-        # the default models are not in this build yet: the synthetic ones stand in
-        if model == "default-body":
-            return models.synthetic_body(), "the synthetic body (no default model in this build)"
-        return models.synthetic_face(3000), "the synthetic face (no default model in this build)"
+        return models.default_model(model)[0], f"the {model} model"
     inp = read_input(model)
     if inp.format.domain != "scene":
         raise CliError(f"{inp.name}: not a model (it is {inp.format.description}); MODEL is a "
-                       f".bifs, .bt, .nhnt or scene JSON file, or one of "
-                       f"{', '.join(BUILTIN_MODELS)}")
-    return inp.format.load(inp).stream, inp.name
+                       f".bifs, .bt, .nhnt, scene JSON, .mp4 or mesh (.glb, .gltf, .obj, "
+                       f".ply) file, or one of {', '.join(BUILTIN_MODELS)}")
+    if inp.kind not in MESH_KINDS:
+        no_mesh_options(inp.format.description)
+    return inp.format.load(inp, **options).stream, inp.name
 
 
 def load_stream(path: str, input_format: str | None):
@@ -155,15 +161,18 @@ def _animatable(deformer, anim) -> list[str]:
 @click.option("--json", "as_json", is_flag=True,
               help="Print a machine-readable report (frames, duration, meshes, targets, outputs).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
+@model_input_options
 def animate(model, stream, output, fmt, bap_signs, body_interpolation, translation_unit, count,
-            columns, size, yaw, pitch, input_format, as_json, quiet):
+            columns, size, yaw, pitch, input_format, as_json, quiet, feature_points, mapping,
+            max_error, amplitude):
     """Move a face/body model by an FBA stream and write it as glTF or pictures.
 
     MODEL is a scene with a Face (FDP with featurePointsCoord and FaceDefTables) and/or a Body
     (BDP: H-Anim joints as DEF'd Transforms, BodyDefTables): a .bifs, .bt, .nhnt or scene JSON
-    file, or 'default' (the default body with its face), 'default-face', 'default-body',
-    'synthetic-face', 'synthetic-body'.  STREAM is a .fba, .fap, .bap or frames JSON file ('-'
-    = stdin).  The deformation follows deformation.md: FaceDefMesh trajectories,
+    file, a mesh model (.glb/.gltf with morph targets, .obj, .ply: imported as 'fbacodec
+    encode' does, with the mesh options below), or 'default' (the default body with its face),
+    'default-face', 'default-body', 'synthetic-face', 'synthetic-body'.  STREAM is a .fba,
+    .fap, .bap or frames JSON file ('-' = stdin).  The deformation follows deformation.md: FaceDefMesh trajectories,
     FaceDefTransforms, BodyDefTables and BAP joint rotations.
 
     The .glb plays at the stream's frame rate in any glTF viewer: FaceDefMesh intervals and
@@ -192,7 +201,9 @@ def animate(model, stream, output, fmt, bap_signs, body_interpolation, translati
             raise click.BadParameter("must be positive", param_hint="'--translation-unit'")
         t0 = time.perf_counter()
         from ..models.deform import Deformer
-        scene, model_name = load_model(model)
+        scene, model_name = load_model(model, {"feature_points": feature_points,
+                                                "mapping": mapping, "max_error": max_error,
+                                                "amplitude": amplitude})
         anim, stream_name = load_stream(stream, input_format)
         deformer = Deformer(scene, bap_signs=bap_signs, body_interpolation=body_interpolation,
                             translation_unit=translation_unit)
@@ -234,12 +245,8 @@ def demo_model_files(animation, *, quiet: bool = True) -> list[tuple[str, bytes]
     the default models are in the build) moved by the demo animation, as a contact sheet and a
     .glb each: ``demo-face.png``, ``demo-face.glb``, ``demo-body.png``, ``demo-body.glb`` (or
     ``demo-model.*`` for a default model holding both)."""
-    from .. import models
     from ..models.deform import Deformer
-    if getattr(models, "default_model", None) is not None:
-        jobs = [("demo-model", "default", 0.0)]
-    else:
-        jobs = [("demo-face", "default-face", 18.0), ("demo-body", "default-body", 0.0)]
+    jobs = [("demo-model", "default", 0.0)]
     files = []
     for base, name, yaw in jobs:
         scene, label = load_model(name)

@@ -71,18 +71,7 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
               help="Reproduce GPAC's encoder quirks, for bit-exact comparison with MP4Box.")
 @click.option("--gpac-pad", is_flag=True,
               help="Pad access units where GPAC's decoder would misread their end.")
-@click.option("--feature-points", metavar="FILE.json",
-              help="Feature points of a mesh model: {\"points\": {\"2.1\": VERTEX or "
-                   "[x, y, z], ...}} (not needed for the default face's topology).")
-@click.option("--mapping", metavar="FILE.json|arkit|arkit-mirror",
-              help="Morph target -> FAP mapping (default: targets named like FAPs; ARKit "
-                   "names use the shipped ARKit mapping).")
-@click.option("--max-error", type=click.FloatRange(min=0, min_open=True), metavar="E",
-              help="Largest position/texture-coordinate error of the chosen quantiser, in "
-                   "model units (default: bounding-box diagonal / 1000).")
-@click.option("--amplitude", type=float, metavar="A",
-              help="FAP value at which a morph target without a mapping value is reached "
-                   "(default 1024).")
+@scene.model_input_options
 @click.option("--json", "as_json", is_flag=True,
               help="Print the encoder's report as JSON on stdout.")
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")

@@ -25,6 +25,24 @@ scene_files = _Lazy()
 ENCODE_OPTIONS = ("use_names", "predictive", "gpac_compat", "gpac_pad")
 #: the options of ``encode`` that only mesh model inputs take (fbacodec.models.exchange)
 MODEL_OPTIONS = ("feature_points", "mapping", "max_error", "amplitude")
+
+
+def model_input_options(f):
+    """The options of a mesh model input (glTF/GLB, OBJ, PLY), for every command that takes a
+    MODEL (``encode``, ``animate``): parameters named as :data:`MODEL_OPTIONS`."""
+    f = click.option("--amplitude", type=float, metavar="A",
+                     help="FAP value at which a morph target without a mapping value is "
+                          "reached (default 1024).")(f)
+    f = click.option("--max-error", type=click.FloatRange(min=0, min_open=True), metavar="E",
+                     help="Largest position/texture-coordinate error of the chosen quantiser, "
+                          "in model units (default: bounding-box diagonal / 1000).")(f)
+    f = click.option("--mapping", metavar="FILE.json|arkit|arkit-mirror",
+                     help="Morph target -> FAP mapping (default: targets named like FAPs; "
+                          "ARKit names use the shipped ARKit mapping).")(f)
+    return click.option("--feature-points", metavar="FILE.json",
+                        help="Feature points of a mesh model: {\"points\": {\"2.1\": VERTEX "
+                             "or [x, y, z], ...}} (not needed for the default face's "
+                             "topology).")(f)
 MESH_KINDS = ("gltf", "obj", "ply")
 
 

@@ -541,3 +541,28 @@ def test_cli_stats_of_a_model_input(tmp_path):
     from fbacodec.models.defaults import _shipped
     assert st["bytes"] == len(_shipped("default-body"))        # what 'encode' writes
     assert st["node_counts"]["QuantizationParameter"] == 29    # one per skin segment
+
+
+def test_animate_takes_a_mesh_model_with_its_options(tmp_path):
+    """``fbacodec animate face.glb anim.fap`` imports the mesh as ``encode`` does; the .glb it
+    writes carries the morph targets, and a mesh option on a scene file is a usage error."""
+    from click.testing import CliRunner
+    from fbacodec.cli import cli
+    pos, tris = grid_mesh()
+    glb = write_gltf(tmp_path / "face.glb", pos, tris, targets_for(pos))
+    fps = write_fps(tmp_path / "fp.json")
+    mask = ["0"] * 68
+    mask[2] = "1"                                               # open_jaw
+    fap = tmp_path / "jaw.fap"
+    fap.write_text("2.1 jaw 25 3\n" + "".join(f"{' '.join(mask)}\n{k} {v}\n"
+                                               for k, v in enumerate((0, 300, 600))))
+    out = tmp_path / "jaw.glb"
+    r = CliRunner().invoke(cli, ["animate", str(glb), str(fap), "-o", str(out),
+                                 "--feature-points", str(fps), "-q"])
+    assert r.exit_code == 0, r.output
+    import pygltflib
+    g = pygltflib.GLTF2().load(str(out))
+    assert g.animations and any(p.targets for m in g.meshes for p in m.primitives)
+    r = CliRunner().invoke(cli, ["animate", "default-face", str(fap), "-o",
+                                 str(tmp_path / "x.glb"), "--max-error", "0.01"])
+    assert r.exit_code == 2 and "--max-error applies to a mesh model" in r.output

@@ -146,7 +146,8 @@ def main() -> None:
                 if not args.json:
                     r = rows[-1]
                     print(f"{label:36s} {size_mb:7.1f} MB  {r['limits']:7s} {r['seconds']:7.2f} s "
-                          f"{r['peak_mb']:8.1f} MB  (target {target:6.0f} MB {'ok' if r['within'] else 'OVER'})"
+                          f"{r['peak_mb']:8.1f} MB  (target {target:6.0f} MB "
+                          f"{'ok' if r['within'] else 'OVER'})"
                           f"  {r['outcome']}", flush=True)
     if args.json:
         print(json.dumps(rows, indent=1))

@@ -172,7 +172,8 @@ def animate(model, stream, output, fmt, bap_signs, body_interpolation, translati
     file, a mesh model (.glb/.gltf with morph targets, .obj, .ply: imported as 'fbacodec
     encode' does, with the mesh options below), or 'default' (the default body with its face),
     'default-face', 'default-body', 'synthetic-face', 'synthetic-body'.  STREAM is a .fba,
-    .fap, .bap or frames JSON file ('-' = stdin).  The deformation follows deformation.md: FaceDefMesh trajectories,
+    .fap, .bap or frames JSON file ('-' = stdin).  The deformation follows deformation.md:
+    FaceDefMesh trajectories,
     FaceDefTransforms, BodyDefTables and BAP joint rotations.
 
     The .glb plays at the stream's frame rate in any glTF viewer: FaceDefMesh intervals and

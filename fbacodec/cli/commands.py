@@ -77,7 +77,8 @@ FBA_IN = "FBA stream options (.fba -> .fap / .bap / .json)"
 @click.option("-v", "--verbose", is_flag=True, help="Print a one-line summary on stderr.")
 @input_format_option()
 @click.pass_context
-def encode(ctx, inputs, output, animation_paths, carriage, bap_path, fap_quant, bap_quant, intra_period, kbps, ranges,
+def encode(ctx, inputs, output, animation_paths, carriage, bap_path, fap_quant, bap_quant,
+           intra_period, kbps, ranges,
            no_skip, bap_steps, plane_start_codes, use_names, predictive, gpac_compat, gpac_pad,
            feature_points, mapping, max_error, amplitude, as_json, verbose, input_format):
     """Encode animation frames into an FBA stream, or a scene into a BIFS stream.

@@ -23,7 +23,6 @@ otherwise.  Limits: at most ``MAX_AUS`` (1,000,000) AUs; AU sizes are bounded by
 
 from __future__ import annotations
 
-import os
 import struct
 
 from ..errors import BitstreamError, EncodeError

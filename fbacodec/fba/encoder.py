@@ -10,7 +10,8 @@ Choices (all deterministic, so equal input gives byte-identical output):
   is, 1 otherwise (type 2 costs the same bits as 1 but asks the decoder to interpolate).
 * **Intra planes** are sent for the first frame, whenever the mask changes (the mask can only
   change in an intra plane, §4.3), every ``intra_period`` output frames (counted from the last
-  non-forced intra plane; these periodic planes also repeat the frame rate), and — forced — when an inter level would not fit even the widest range (notes
+  non-forced intra plane; these periodic planes also repeat the frame rate), and — forced — when an
+  inter level would not fit even the widest range (notes
   item 7: |level| > 1860 // scaler, e.g. a BAP wrapping from -pi to +pi).  A symbol outside the
   transmitted range is never emitted.
 * **Levels**: every value is quantised with §6.1 first, ``L = quant(v, step)``, clamped to the
@@ -22,9 +23,11 @@ Choices (all deterministic, so equal input gives byte-identical output):
   next intra plane) the tightest ``t`` numbers that hold that period's intra levels and inter
   differences.  A table is sent when the decoder's current ranges (what earlier tables set) do
   not hold what the period needs, when a range the period uses was never transmitted (the §6.3
-  defaults are never relied on: decoders may differ there), or when it pays for itself: intra symbols cost log2(n) bits in their uniform model, a period's
+  defaults are never relied on: decoders may differ there), or when it pays for itself: intra
+  symbols cost log2(n) bits in their uniform model, a period's
   inter symbols the Laplace code length of an n-symbol adaptive model (see ``_choose_tables``).
-  Notes item 4: FAP 4 (lower_t_midlip) never gets an intra t = 0/0 (t_imax is raised to 1), so a visage-style decoder never re-applies its defaults and
+  Notes item 4: FAP 4 (lower_t_midlip) never gets an intra t = 0/0 (t_imax is raised to 1), so a
+  visage-style decoder never re-applies its defaults and
   both readings of §6.3/§8 keep the same ranges.
   With more than one intra period the encoder also tries one range set for the whole stream
   (level extremes over every masked frame, differences over consecutive frames with the same
@@ -207,7 +210,7 @@ class _Encoder:
         if opt.ranges not in ("tight", "default"):
             raise EncodeError(f"ranges must be 'tight' or 'default', not {opt.ranges!r}")
         if opt.bap_step_table not in Qm.BAP_STEP_TABLES:
-            raise EncodeError(f"bap_step_table must be 'active' or 'standard'")
+            raise EncodeError("bap_step_table must be 'active' or 'standard'")
         for name, q in (("fap_quant", opt.fap_quant), ("bap_quant", opt.bap_quant)):
             if not 0 <= int(q) <= 31:
                 raise EncodeError(f"{name} = {q} outside 0..31")

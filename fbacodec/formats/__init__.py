@@ -30,9 +30,10 @@ from .bapfile import BAP_DIALECTS, parse_bap, read_bap, write_bap
 from .fapfile import FAP_DIALECTS, parse_fap, read_fap, write_fap
 from .framesjson import FORMAT_NAME, parse_frames_json, read_frames_json, write_frames_json
 
-__all__ = ["BAP_DIALECTS", "FAP_DIALECTS", "KINDS", "decode_text", "parse_bap", "parse_fap", "parse_frames_json",
-           "read_animation", "read_bap", "read_fap", "read_frames_json", "rebase_frames",
-           "sniff_kind", "ascii_kind", "write_animation", "animation_output_files", "write_bap", "write_fap", "write_frames_json"]
+__all__ = ["BAP_DIALECTS", "FAP_DIALECTS", "KINDS", "decode_text", "parse_bap", "parse_fap",
+           "parse_frames_json", "read_animation", "read_bap", "read_fap", "read_frames_json",
+           "rebase_frames", "sniff_kind", "ascii_kind", "write_animation",
+           "animation_output_files", "write_bap", "write_fap", "write_frames_json"]
 
 KINDS = ("fap", "bap", "frames")
 _LEADING_FORMAT = re.compile(r'\{\s*"format"\s*:\s*"fbacodec-frames"\s*[,}]')

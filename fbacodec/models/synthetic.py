@@ -569,7 +569,7 @@ def synthetic_body(n_rings: int = 12, n_around: int = 10, *, quantised: bool = F
     body = ids.node("Body", "BODY")
     root_t = ids.node("Transform", "HUMANOIDROOT", translation=(0.0, 1.0, 0.0))
     segments, tables, all_pts = [], [], []
-    for seg, (name, translation, radius, length) in enumerate((
+    for _seg, (name, translation, radius, length) in enumerate((
             ("TORSO", (0.0, 0.5, 0.0), 0.16, 0.55), ("L_ARM", (0.2, 0.45, 0.0), 0.05, 0.6),
             ("R_ARM", (-0.2, 0.45, 0.0), 0.05, 0.6))):
         pts, quads = _tube(n_rings, n_around, radius, length)

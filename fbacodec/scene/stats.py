@@ -34,7 +34,7 @@ what predictive coding saves.
 from __future__ import annotations
 
 import copy
-from typing import Any, Iterable
+from typing import Any
 
 from ..bifs.codec import BifsDecoder, BifsStats, encode_stream
 from ..containers.stream import EncodedStream

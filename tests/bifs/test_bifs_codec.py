@@ -18,10 +18,8 @@ from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldRepla
                                  GlobalQuantizer, IndexedValueDelete, IndexedValueInsert,
                                  IndexedValueReplace, MultipleIndexedReplace, MultipleReplace,
                                  Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace, ODUrl,
-                                 Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace,
-                                 SFImage)
-from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, FbaCodecError, \
-    UnsupportedError
+                                 Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace)
+from fbacodec.errors import BitstreamError, EncodeError, FbaCodecError
 
 FBA_NODES = ("Face", "FAP", "FDP", "FIT", "FaceDefMesh", "FaceDefTables", "FaceDefTransform",
              "Viseme", "Expression", "Body", "BDP", "BAP", "BodyDefTable",

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 from paths import SHARED
 import math
-from pathlib import Path
 
 import pytest
 from bitarray import bitarray
@@ -18,7 +17,7 @@ from fbacodec.bifs.codec import BifsDecoder, decode_stream, encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.bifs.config import config_for_stream, decode_bifs_config, encode_bifs_config
 from fbacodec.containers.nhnt import nhnt_bytes, read_nhnt
-from fbacodec.scene.model import FieldReplace, NodeInsert, NodeReplace, SceneReplace
+from fbacodec.scene.model import FieldReplace, NodeInsert, NodeReplace
 from fbacodec.errors import EncodeError
 
 V = SHARED / "vectors" / "gpac"
@@ -344,4 +343,5 @@ def test_pmf_body_2000_needs_its_appended_byte_under_the_guard():
     assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, aus), gpac_compat=True), config=False) is None
     cut = [(t, d[:-1], r) for t, d, r in aus]
     assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut)), config=False) is None
-    assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut), gpac_compat=True), config=False) is not None
+    assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut), gpac_compat=True),
+                config=False) is not None

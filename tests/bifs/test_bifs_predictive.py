@@ -7,7 +7,6 @@ from paths import SHARED
 import json
 import random
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest

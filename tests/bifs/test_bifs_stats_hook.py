@@ -4,7 +4,6 @@ quantised/raw bits and predictive fields, measured by the decoder itself."""
 from __future__ import annotations
 
 from paths import TESTVECTORS
-from pathlib import Path
 
 from fbacodec.bifs import BifsDecoder, decode_bifs_config
 from fbacodec.containers.bifsfile import read_bifs_file
@@ -38,7 +37,7 @@ def test_node_spans_and_field_coding():
 def test_predictive_fields_recorded():
     st, out, _ = _decode("pmf_intra2.bifs")
     assert st.predictive_fields
-    for (typ, fname), d in st.predictive_fields.items():
+    for d in st.predictive_fields.values():
         assert d["fields"] >= 1 and d["values"] >= 1 and d["bits"] > 0
         assert set(d["intra_modes"]) == {"2"}, d          # the vector's intraMode
         assert sum(d["intra_modes"].values()) == d["fields"]

@@ -7,7 +7,6 @@ from paths import TESTVECTORS
 from vectors import by_name
 import hashlib
 import json
-from pathlib import Path
 
 import pytest
 
@@ -57,7 +56,8 @@ def test_source_reencodes_to_same_bytes(name):
     kind = "bt" if src.suffix == ".bt" else "scene"
     stream, cfg, _ = parse_scene(src.read_bytes(), kind, str(src))
     oti, dsi, timescale, aus = encode_scene(stream, cfg, **e["options"])
-    assert write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale)) == (VECTORS / e["encoded"]).read_bytes()
+    expected = (VECTORS / e["encoded"]).read_bytes()
+    assert write_bifs_file(EncodedStream.of(oti, dsi, aus, timescale)) == expected
 
 
 @pytest.mark.parametrize("name", [n for n in NAMES if n.startswith("pmf_")])

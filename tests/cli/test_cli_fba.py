@@ -17,7 +17,6 @@ import sys
 import zlib
 from pathlib import Path
 
-import numpy as np
 import pytest
 from click.testing import CliRunner
 

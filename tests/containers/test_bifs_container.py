@@ -5,7 +5,6 @@ from __future__ import annotations
 from paths import SHARED
 import random
 import struct
-from pathlib import Path
 
 import pytest
 

@@ -41,7 +41,7 @@ def test_body_stream_from_the_spec_text():
     w.write(1, 1); w.write(15, 8); w.write(0, 4); w.write(0, 1)    # 15 fps
     w.write(0, 1); w.write(0, 1)                      # no time code, no skip
     w.write(2, 5)                                     # bap_quant index 2
-    for g, n in enumerate(BAP_GROUP_SIZES, 1):
+    for g in range(1, len(BAP_GROUP_SIZES) + 1):
         w.write(1, 1)
         if g == 2:
             w.write(1, 2); w.write(0b0010, 4)         # mask type 1: only the third (BAP 10)

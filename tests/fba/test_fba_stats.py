@@ -175,7 +175,6 @@ def test_compressed_bits():
 
 def test_bench_script_smoke():
     import importlib.util
-    from pathlib import Path
     repo = ROOT
     sweep = repo.parent / "shared" / "realdata" / "bap" / "vreng_sweep_bap101_v31.bap"
     if not sweep.exists():

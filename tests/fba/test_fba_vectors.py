@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from paths import TESTVECTORS
 from vectors import load_manifest
-import json
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -6,7 +6,6 @@ from paths import SHARED
 import hashlib
 import re
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest

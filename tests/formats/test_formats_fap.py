@@ -8,7 +8,6 @@ import io
 import re
 import sys
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from paths import SHARED
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest

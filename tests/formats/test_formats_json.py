@@ -5,7 +5,6 @@ from __future__ import annotations
 from paths import SHARED
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest

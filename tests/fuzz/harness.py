@@ -202,7 +202,8 @@ def _realdata(kind: str):
 
 ENTRY_POINTS: dict[str, EntryPoint] = {e.name: e for e in (
     EntryPoint("fba", _fba, lambda: _glob(TESTVECTORS / "fba", "*.fba"), lambda: [],
-               max_len=2048, modules=("fbacodec.fba", "fbacodec.entropy", "fbacodec.bits", "fbacodec.animation")),
+               max_len=2048,
+               modules=("fbacodec.fba", "fbacodec.entropy", "fbacodec.bits", "fbacodec.animation")),
     EntryPoint("bifs_au_v1", _bifs_au(1), _bifs_au_files(1, False), _bifs_au_files(1, True),
                max_len=16384, modules=_BIFS_MODULES),
     EntryPoint("bifs_au_v2", _bifs_au(2), _bifs_au_files(2, False), _bifs_au_files(2, True),

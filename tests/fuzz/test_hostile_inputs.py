@@ -26,7 +26,7 @@ from hypothesis import strategies as st
 from fbacodec.containers.stream import EncodedStream
 from fbacodec.animation import Animation, FapTrack
 from fbacodec.bifs import (BifsDecoder, BifsEncoder, config_for_stream, decode_bifs_config,
-                           decode_stream, encode_bifs_config)
+                           decode_stream)
 from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file
 from fbacodec.containers.nhnt import parse_nhnt
 from fbacodec.scene.files import read_bifs_stream
@@ -35,8 +35,7 @@ from fbacodec.bifs.predictive import PmfContext, decode_predictive_mf
 from fbacodec.scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
 from fbacodec.scene.scenejson import scene_from_json, scene_to_json
 from fbacodec.bits import BitReader, BitWriter
-from fbacodec.errors import (BitstreamError, EncodeError, EndOfStreamError, FbaCodecError,
-                             FormatWarning, ParseError)
+from fbacodec.errors import (BitstreamError, EncodeError, EndOfStreamError, FormatWarning, ParseError)
 from fbacodec.fba import decode_fba, encode_fba
 from fbacodec.fba.syntax import read_plane_header
 from fbacodec.formats import parse_bap, parse_fap, parse_frames_json

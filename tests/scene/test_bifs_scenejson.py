@@ -7,7 +7,6 @@ import copy
 import json
 import math
 import struct
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings

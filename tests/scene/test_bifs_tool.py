@@ -90,7 +90,7 @@ def test_synthetic_face_through_bt_json_bifs(tmp_path):
     a = tmp_path / "a.bifs"
     save_scene(s1, c1, a)
     _es = encode_stream(face)
-    dsi, oti, aus = _es.dsi, _es.oti, _es.payloads
+    aus = _es.payloads
     assert read_bifs_file(a.read_bytes())[3][0][1] == aus[0]     # BT text lost nothing
     s2, c2, _ = load_scene(a)
     save_scene(s2, c2, tmp_path / "a.json")

@@ -56,7 +56,7 @@ def read_descriptor(data: bytes, pos: int, end: int, base: int = 0):
     tag = data[pos]
     p = pos + 1
     size = 0
-    for k in range(4):
+    for _ in range(4):
         if p >= end:
             raise _err(f"truncated size of descriptor 0x{tag:02X}", base + p)
         b = data[p]

@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 from ..bifs.config import decode_bifs_config, encode_bifs_config
 from ..errors import BitstreamError, EncodeError
-from ..fba.syntax import PlaneHeader, skip_chunks
+from ..fba.syntax import (PlaneHeader, read_intra_timing, read_skip_frames, skip_chunks,
+                          write_intra_timing)
 from ..scene.model import BifsConfig
 
 __all__ = ["AnimConfig", "anim_config_bytes", "parse_anim_config", "FrameHeader",
@@ -77,23 +78,7 @@ def write_frame_header(w, h: FrameHeader) -> None:
     for a in h.active:
         w.write(int(a), 1)
     if h.is_intra:
-        if h.frame_rate is not None:
-            rate, sec, off = h.frame_rate
-            w.write(1, 1)
-            w.write(rate, 8)
-            w.write(sec, 4)
-            w.write(off, 1)
-        else:
-            w.write(0, 1)
-        if h.time_code is not None:
-            hh, mm, ss = h.time_code
-            w.write(1, 1)
-            w.write(hh, 5)
-            w.write(mm, 6)
-            w.write(1, 1)
-            w.write(ss, 6)
-        else:
-            w.write(0, 1)
+        write_intra_timing(w, h.frame_rate, h.time_code)
     if h.skip:
         w.write(1, 1)
         for c in skip_chunks(h.skip):
@@ -106,21 +91,7 @@ def read_frame_header(r, nodes: int) -> FrameHeader:
     h = FrameHeader(bool(r.read_bit("is_intra")),
                     [bool(r.read_bit("active")) for _ in range(nodes)])
     if h.is_intra:
-        if r.read_bit("is_frame_rate"):
-            h.frame_rate = (r.read(8, "frame_rate"), r.read(4, "seconds"),
-                            r.read_bit("frequency_offset"))
-        if r.read_bit("is_time_code"):
-            hh = r.read(5, "time_code_hours")
-            mm = r.read(6, "time_code_minutes")
-            if not r.read_bit("marker_bit"):
-                raise r.error("time code marker bit is 0", pos=r.pos - 1)
-            h.time_code = (hh, mm, r.read(6, "time_code_seconds"))
-    if r.read_bit("skip_frames"):
-        total = 0
-        while True:
-            c = r.read(4, "number_of_frames_to_skip")
-            total += c
-            if c != 15:
-                break
-        h.skip = total
+        # a zero time-code marker is an error here (strict): BIFS-Anim has no legacy writers
+        h.frame_rate, h.time_code = read_intra_timing(r, strict=True)
+    h.skip, _ = read_skip_frames(r)
     return h

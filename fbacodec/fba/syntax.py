@@ -125,24 +125,59 @@ def read_plane_header(r, *, strict: bool = False) -> PlaneHeader:
                       expected="1, 2 or 3", found=0)
     h = PlaneHeader(is_intra, paramset)
     if is_intra:
-        if r.read_bit("is_frame_rate"):
-            h.frame_rate = (r.read(8, "frame_rate"), r.read(4, "seconds"),
-                            r.read_bit("frequency_offset"))
-        if r.read_bit("is_time_code"):
-            hours = r.read(5, "time_code_hours")
-            minutes = r.read(6, "time_code_minutes")
-            _marker(r, strict, "time code marker_bit")
-            h.time_code = (hours, minutes, r.read(6, "time_code_seconds"))
-    if r.read_bit("skip_frames"):
-        total = 0
-        while True:          # each chunk consumes 4 bits, so this ends at the end of the data
-            c = r.read(4, "number_of_frames_to_skip")
-            total += c
-            h.skip_chunks += 1
-            if c != 15:
-                break
-        h.skip = total
+        h.frame_rate, h.time_code = read_intra_timing(r, strict=strict)
+    h.skip, h.skip_chunks = read_skip_frames(r)
     return h
+
+
+def read_intra_timing(r, *, strict: bool = False):
+    """``(frame_rate, time_code)`` of an intra header (each None when its flag is 0):
+    ``frame_rate`` = (rate, seconds, frequency_offset), ``time_code`` = (h, m, s).  The FBA
+    plane header and the BIFS-Anim frame header share this syntax."""
+    frame_rate = time_code = None
+    if r.read_bit("is_frame_rate"):
+        frame_rate = (r.read(8, "frame_rate"), r.read(4, "seconds"),
+                      r.read_bit("frequency_offset"))
+    if r.read_bit("is_time_code"):
+        hours = r.read(5, "time_code_hours")
+        minutes = r.read(6, "time_code_minutes")
+        _marker(r, strict, "time code marker_bit")
+        time_code = (hours, minutes, r.read(6, "time_code_seconds"))
+    return frame_rate, time_code
+
+
+def write_intra_timing(w, frame_rate, time_code) -> None:
+    """The inverse of :func:`read_intra_timing`."""
+    if frame_rate is not None:
+        rate, sec, off = frame_rate
+        w.write(1, 1)
+        w.write(rate, 8)
+        w.write(sec, 4)
+        w.write(off, 1)
+    else:
+        w.write(0, 1)
+    if time_code is not None:
+        hh, mm, ss = time_code
+        w.write(1, 1)
+        w.write(hh, 5)
+        w.write(mm, 6)
+        w.write(1, 1)
+        w.write(ss, 6)
+    else:
+        w.write(0, 1)
+
+
+def read_skip_frames(r) -> tuple[int, int]:
+    """``(frames skipped, 4-bit chunks read)`` after the skip_frames flag (0, 0 without it)."""
+    if not r.read_bit("skip_frames"):
+        return 0, 0
+    total = chunks = 0
+    while True:          # each chunk consumes 4 bits, so this ends at the end of the data
+        c = r.read(4, "number_of_frames_to_skip")
+        total += c
+        chunks += 1
+        if c != 15:
+            return total, chunks
 
 
 def skip_chunks(n: int) -> list[int]:
@@ -160,23 +195,7 @@ def write_plane_header(w, h: PlaneHeader) -> None:
     w.write(1 if h.is_intra else 0, 1)
     w.write(h.paramset, 2)
     if h.is_intra:
-        if h.frame_rate is not None:
-            rate, sec, off = h.frame_rate
-            w.write(1, 1)
-            w.write(rate, 8)
-            w.write(sec, 4)
-            w.write(off, 1)
-        else:
-            w.write(0, 1)
-        if h.time_code is not None:
-            hh, mm, ss = h.time_code
-            w.write(1, 1)
-            w.write(hh, 5)
-            w.write(mm, 6)
-            w.write(1, 1)
-            w.write(ss, 6)
-        else:
-            w.write(0, 1)
+        write_intra_timing(w, h.frame_rate, h.time_code)
     if h.skip or h.skip_chunks:
         w.write(1, 1)
         for c in skip_chunks(h.skip):

@@ -59,7 +59,8 @@ Predictive MF fields (§5): the decoder reads the isPredictive bit whenever the 
 usePredictiveMFField and hands the field to :mod:`fbacodec.bifs.predictive`; the encoder's
 ``predictive`` / ``pmf_fields`` options are described in :class:`BifsEncoder`.
 
-Statistics (``collect_stats=True``, or ``encode_stream(..., stats=BifsStats())``): :class:`BifsStats` attributes every bit of every AU to
+Statistics (``collect_stats=True``, or ``encode_stream(..., stats=BifsStats())``):
+:class:`BifsStats` attributes every bit of every AU to
 command overhead (``commands[name]``), node headers (``nodes[type]``: USE/code/DEF/mask bits),
 fields (``fields[(type, field)]``: structure and values, nested nodes excluded) and padding, so
 that ``commands + nodes + fields + padding == total_bits``; ``quantised_bits`` / ``raw_bits``

@@ -173,7 +173,6 @@ class BifsDecoder:
 
     # -- commands ------------------------------------------------------------------------------
     def _command(self, r: BitReader) -> list:
-        s = self.s
         pos = r.pos
         ctype = r.read(2, "commandType")
         if ctype == 3:

@@ -320,7 +320,8 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
     (ncomp 1) or tuples of float32 values, reconstructed with :func:`quant.pmf_dequantize`.
     On return ``reader.pos`` is just after the field, where GPAC resumes.  ``info`` (a dict),
     if given, receives the coding parameters: ``intra_mode``, ``n``, the initial ``comp_nbits``,
-    ``comp_min`` and ``intra_interval`` (later values are in ``updates``), ``intra_at``, ``updates``, ``codes``, ``segments``
+    ``comp_min`` and ``intra_interval`` (later values are in ``updates``), ``intra_at``,
+    ``updates``, ``codes``, ``segments``
     (reader offsets after each rewind), ``skip``, ``start``, ``end``.
     Bad streams raise a positioned :class:`BitstreamError` (EndOfStreamError when truncated).
     """

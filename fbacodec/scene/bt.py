@@ -35,7 +35,8 @@ Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 
 Only ``REPLACE X.f BY``, ``REPLACE X BY`` and ``INSERT AT X.children[i]`` occur in GPAC's
 vectors; the spelling of the other commands is fbacodec's reading of GPAC's BT grammar (not
-checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values: a bare integer or a string
+checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position.  SFURL values:
+a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
 PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
@@ -139,8 +140,9 @@ _BAD_FLOAT_START = re.compile(r"(?:\A|(?<=[ \t\r\n\f\v,]))(?![+-]?(?:[0-9]|\.[0-
 _BAD_INT_START = re.compile(r"(?:\A|(?<=[ \t\r\n\f\v,]))(?![+-]?[0-9])[^ \t\r\n\f\v,]")
 _SEP_LUT = np.zeros(256, bool)
 _SEP_LUT[np.frombuffer(_SEPS.encode(), np.uint8)] = True
+# longer integer literals are out of every range (and of int())
 _MAX_INT_DIGITS = 40
-_FAST_MF = {"SFInt32", "SFFloat", "SFTime", *nt.NCOMP}           # longer integer literals are out of every range (and of int())
+_FAST_MF = {"SFInt32", "SFFloat", "SFTime", *nt.NCOMP}
 
 
 class _Tok:
@@ -329,7 +331,7 @@ class _Parser:
         """After ``PROTO``: the end of ``name [ interface ] { body }`` (or where it stops
         making sense; the parser reports the error)."""
         t = self.scan(pos)                          # the name
-        for opener, closer in (("[", "]"), ("{", "}")):
+        for opener in ("[", "{"):
             t = self.scan(t.end)
             if t.kind != "punct" or t.text != opener:
                 return t.pos
@@ -1851,7 +1853,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
             mismatch.append((n, i))
     # routes are numbered in text order whatever their names (see _assign_ids)
     route_expect: dict[str, int] = {}
-    for n, i in w.route_def_order:
+    for n, _ in w.route_def_order:
         route_expect.setdefault(n, len(route_expect) + 1)
     route_mismatch = [n for n, i in w.route_def_order if route_expect[n] != i]
     if mismatch or route_mismatch:

@@ -339,9 +339,44 @@ def proto_node_def(proto) -> NodeDef:
     return nd
 
 
+def script_node_def(node: Node) -> NodeDef:
+    """The field table of a Script with its own field declarations (docs/bifs-nodes.md,
+    "Script"): the three static fields keep their indices (url is DEF 0, IN 0, OUT 0;
+    directOutput, mustEvaluate DEF 1, 2); each declaration k gets ALL index 3+k and the next
+    index of its one mode (field: DEF, eventIn: IN, eventOut: OUT); no quantisation."""
+    decl = node.script_fields or []
+    sig = tuple((f.name, f.type, f.event) for f in decl)
+    hit = getattr(node, "_script_def", None)       # cached on the node, checked against decl
+    if hit is not None and hit[0] == sig:
+        return hit[1]
+    base = node_def("Script")
+    cnt = {"DEF": base.counts["DEF"], "IN": base.counts["IN"], "OUT": base.counts["OUT"]}
+    fields = list(base.fields)
+    for k, pf in enumerate(decl):
+        d = i = o = None
+        mode = {"field": "DEF", "eventIn": "IN", "eventOut": "OUT"}[pf.event]
+        idx = cnt[mode]
+        cnt[mode] += 1
+        if mode == "DEF":
+            d = idx
+        elif mode == "IN":
+            i = idx
+        else:
+            o = idx
+        ndt = "SFWorldNode" if pf.type in ("SFNode", "MFNode") else None
+        fields.append(ProtoFieldDef(pf.name, pf.type, pf.event, len(base.fields) + k, d, i, o,
+                                    None, ndt, "", None, pf.default))
+    nd = NodeDef("Script", tuple(fields), {**cnt, "DYN": 0, "ALL": len(fields)},
+                 base.ndt_membership)
+    node._script_def = (sig, nd)
+    return nd
+
+
 def node_def_of(node: Node) -> NodeDef:
-    """The field table of ``node``: its proto's interface for an instance, else the node
-    tables' entry."""
+    """The field table of ``node``: its proto's interface for an instance, a Script's static
+    and declared fields, else the node tables' entry."""
     if node.proto is not None:
         return proto_node_def(node.proto)
+    if node.script_fields:
+        return script_node_def(node)
     return node_def(node.type)

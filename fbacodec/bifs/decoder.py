@@ -13,7 +13,9 @@ from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
                      _in_ndt, _is_local, CodingState, EVENT_TYPES, field_type_name,
-                     node_def_of, proto_node_def)
+                     node_def_of, proto_node_def, script_node_def)
+from .script import SCRIPT_EVENTS, ScriptTextReader, empty_default_text
+from .nodetables import parse_default as nt_parse_default
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
@@ -758,6 +760,8 @@ class BifsDecoder:
             return self._sfnode(r, f.ndt, depth + 1)
         if sftype == "SFCommandBuffer":
             return self._command_buffer(r, node, f)
+        if sftype == "SFScript":
+            return self._sfscript(r, node, depth)
         s = self.s
         start = r.pos
         qi = s._quant_info(f, sftype)
@@ -827,6 +831,60 @@ class BifsDecoder:
                               found=n)
             return SFImage(w, h, nc, r.read_bytes(n, "SFImage pixels"))
         raise UnsupportedError(f"{sftype} values are not supported", r.pos, what=r.what)
+
+    def _sfscript(self, r: BitReader, node: Node, depth: int) -> str:
+        """One SFScript (fbacodec.bifs.script): the Script's field declarations, added to
+        ``node.script_fields`` (their values to ``node.fields``), then its JavaScript text."""
+        start = r.pos
+        if node.type != "Script" or node.proto is not None:
+            raise r.error(f"SFScript value in a {node.type} node", pos=start)
+        if node.script_fields is None:
+            node.script_fields = []
+        names = [pf.name for pf in node.script_fields]
+
+        def declaration():
+            pos = r.pos
+            ev = r.read(2, "script field eventType")
+            if ev >= len(SCRIPT_EVENTS):
+                raise r.error(f"script field event type {ev}", pos=pos, expected="0..2", found=ev)
+            code = r.read(6, "script field type")
+            ftype = field_type_name(code)
+            if ftype is None:
+                raise r.error(f"script field type code {code} is not a field type", pos=pos + 2,
+                              found=code)
+            name = self._name(r)
+            if any(pf.name == name for pf in node.script_fields) or \
+                    node_def("Script").has_field(name):
+                raise r.error(f"Script field {name!r} declared twice", pos=pos)
+            pf = ProtoField(name, ftype, SCRIPT_EVENTS[ev],
+                            nt_parse_default(ftype, empty_default_text(ftype)))
+            node.script_fields.append(pf)
+            names.append(name)
+            if self._proto_stack and r.read_bit("isIS"):
+                proto = self._proto_stack[-1]
+                k = r.read(bitsize(len(proto.fields) - 1) if proto.fields else 0,
+                           "IS interface field")
+                if k >= len(proto.fields):
+                    raise r.error(f"IS of interface field {k}; PROTO {proto.name} has "
+                                  f"{len(proto.fields)}", pos=pos)
+                node.fields[name] = IS(proto.fields[k].name)
+                return
+            if pf.event == "field" and r.read_bit("script field hasValue"):
+                node.fields[name] = self._field(r, node, script_node_def(node).field(name),
+                                                depth)
+
+        if r.read_bit("script fields isList"):
+            while not r.read_bit("script fields endFlag"):
+                declaration()
+        else:
+            nb = r.read(4, "script field count bits")
+            cpos = r.pos
+            count = r.read(nb, "script field count")
+            self._check_count(r, count, 9, cpos)
+            for _ in range(count):
+                declaration()
+        r.read_bit("SFScript reserved")
+        return ScriptTextReader(r, self._name, names).functions()
 
     def _string(self, r: BitReader) -> str:
         pos = r.pos

@@ -66,7 +66,8 @@ from ..errors import EncodeError, FormatWarning, ParseError
 from ..float32 import format_float32, format_float32_array, to_float32
 from ..limits import LimitError, Limits, resolve
 from ..bifs import nodetables as nt
-from ..bifs.coding import proto_node_def
+from ..bifs.coding import node_def_of, proto_node_def
+from ..bifs.script import empty_default_text
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
@@ -225,7 +226,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
 
 def _node_def(node: Node) -> nt.NodeDef:
     """The field table of ``node`` (its PROTO's interface for an instance)."""
-    return proto_node_def(node.proto) if node.proto is not None else nt.node_def(node.type)
+    return node_def_of(node)
 
 
 def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
@@ -239,6 +240,8 @@ _OD_COMMAND_TARGETS = frozenset(("OD", "ESD", "IPMPD", "IPMPDX"))
 _EMPTY_DEFAULT = {"SFBool": "FALSE", "SFString": '""', "SFURL": '""', "SFNode": "NULL",
                   "SFImage": "0 0 0", "SFVec2f": "0 0", "SFVec3f": "0 0 0", "SFColor": "0 0 0",
                   "SFRotation": "0 0 1 0", "SFVec4f": "0 0 0 0"}
+_SCRIPT_EVENTS = {"field": "field", "eventIn": "eventIn", "eventOut": "eventOut",
+                  "inputOnly": "eventIn", "outputOnly": "eventOut", "initializeOnly": "field"}
 _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "eventIn",
                   "eventOut": "eventOut", "inputOnly": "eventIn", "outputOnly": "eventOut",
                   "initializeOnly": "field", "inputOutput": "exposedField"}
@@ -538,6 +541,13 @@ class _Parser:
             return self.sf_node(ndt, what)
         if ftype == "SFCommandBuffer":
             return self.command_buffer(what)
+        if ftype == "SFScript":
+            # the script text, kept as written (the SFScript coder reads it)
+            t = self.peek()
+            if t.kind != "str":
+                raise self.expected(f"a script string ({what})")
+            self.next()
+            return t.text
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:
@@ -806,6 +816,11 @@ class _Parser:
                 raise self.error("a PROTO cannot be declared inside a node", ft)
             self.next()
             fd = _field_of(nd, ft.text)
+            if fd is None and proto is None and t.text == "Script" and \
+                    ft.text in _SCRIPT_EVENTS:
+                self.script_declaration(node, ft)
+                nd = _node_def(node)
+                continue
             if fd is None:
                 raise self.error(f"unknown field {ft.text!r} of node {t.text}; expected one of "
                                  f"{', '.join(f.name for f in nd.fields)}", ft)
@@ -1094,6 +1109,28 @@ class _Parser:
              self.proto_route_ids) = outer
         self.protos[proto.name] = proto
         return proto
+
+    def script_declaration(self, node: Node, et: _Tok) -> None:
+        """``eventIn SFTime act``, ``eventOut SFFloat x``, ``field SFInt32 count 0``: one of a
+        Script's own fields (VRML's ``inputOnly``/``outputOnly``/``initializeOnly`` too); a
+        field takes a value (or ``IS`` inside a PROTO), events take none."""
+        ev = _SCRIPT_EVENTS[et.text]
+        tt = self.expect_word("a field type")
+        if tt.text not in nt.FIELD_TYPE_CODES or tt.text in ("SFScript", "MFScript"):
+            raise self.error(f"unknown field type {tt.text!r} in a Script field declaration", tt)
+        fn = self.expect_word("a field name")
+        if _field_of(_node_def(node), fn.text) is not None:
+            raise self.error(f"Script field {fn.text!r} declared twice", fn)
+        pf = ProtoField(fn.text, tt.text, ev, nt.parse_default(tt.text,
+                                                              empty_default_text(tt.text)))
+        if node.script_fields is None:
+            node.script_fields = []
+        node.script_fields.append(pf)
+        fd = _node_def(node).field(fn.text)
+        if self.is_word("IS"):
+            node.fields[fd.name] = self.is_binding(fd, "Script")
+        elif ev == "field":
+            node.fields[fd.name] = self.field_value(fd, f"Script.{fd.name}")
 
     def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:
         t = self.next()                                          # IS
@@ -1650,7 +1687,7 @@ def sf_text(ftype: str, v: Any) -> str:
         return repr(float(v))
     if ftype in nt.NCOMP:
         return " ".join(format_float32(x) for x in v)
-    if ftype == "SFString":
+    if ftype in ("SFString", "SFScript"):
         return _quote(v)
     if ftype == "SFURL":
         if isinstance(v, ODUrl):

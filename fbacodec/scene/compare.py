@@ -100,10 +100,14 @@ class _Differ:
             return f"{path}: {a.type} node ID {a.node_id} != {b.node_id}"
         if self.names and a.name != b.name:
             return f"{path}: {a.type} DEF name {a.name!r} != {b.name!r}"
+        da = [(f.name, f.type, f.event) for f in a.script_fields or ()]
+        db = [(f.name, f.type, f.event) for f in b.script_fields or ()]
+        if da != db:
+            return f"{path}: {a.type} field declarations {da} != {db}"
         keys = list(a.fields) + [k for k in b.fields if k not in a.fields]
-        if a.proto is not None:
-            from ..bifs.coding import proto_node_def
-            nd = proto_node_def(a.proto)
+        if a.proto is not None or a.script_fields:
+            from ..bifs.coding import node_def_of
+            nd = node_def_of(a)
         else:
             nd = nt.node_def(a.type) if nt.is_known_node(a.type) else None
         for k in keys:

@@ -38,6 +38,9 @@ class Node:
     node_id: int | None = None                    # DEF ID, 1-based
     name: str | None = None                       # DEF name (BT DEF name; in the bitstream iff useNames)
     proto: "Proto | None" = None                  # a PROTO instance: its Proto (type = proto name)
+    # a Script's own field declarations (eventIn/eventOut/field), in declaration order; their
+    # values (fields only) are in ``fields`` under their names
+    script_fields: "list[ProtoField] | None" = None
 
     def __repr__(self) -> str:
         d = f" DEF {self.name or self.node_id}" if self.node_id is not None else ""

@@ -542,6 +542,11 @@ class BifsEncoder:
             s.nodes[node.node_id] = node
         else:
             w.write(0, 1)
+        if node.type == "Script":
+            # decoding SFScript is done (fbacodec.bifs.script); coding JavaScript text into
+            # its syntax tree as GPAC does (script_enc.c's own expression parser) is not
+            raise EncodeError("Script: encoding its url (JavaScript as SFScript) and field "
+                              "declarations is not supported")
         nd = node_def(node.type)
         reset_on_exit = not s.coord_stored
         is_coord = node.type in COORD_NODES

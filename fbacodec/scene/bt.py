@@ -1616,11 +1616,23 @@ class _Writer:
         if not nt.is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
         nd = _node_def(node)
-        if not node.fields:
+        if not node.fields and not node.script_fields:
             self.lines.append(f"{pad}{prefix}{head} {{}}")
             return
         self.lines.append(f"{pad}{prefix}{head} {{")
+        declared = set()
+        for pf in node.script_fields or ():
+            # a Script's own fields first, as GPAC writes them; a field carries its value
+            fd = nd.field(pf.name)
+            declared.add(pf.name)
+            if pf.event != "field":
+                self.lines.append(f"{pad} {pf.event} {pf.type} {pf.name}")
+            else:
+                value = node.fields.get(pf.name, fd.default)
+                self.field_text(fd, value, indent + 1, f"field {pf.type} {pf.name} ")
         for fname, value in node.fields.items():
+            if fname in declared:
+                continue
             if not nd.has_field(fname):
                 raise EncodeError(f"node {node.type} has no field {fname!r}")
             self.field_text(nd.field(fname), value, indent + 1, f"{fname} ")

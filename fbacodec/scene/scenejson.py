@@ -27,7 +27,9 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage)
+                    SceneReplace, SFImage, ProtoField)
+from ..bifs.coding import node_def_of
+from ..bifs.script import SCRIPT_EVENTS, empty_default_text
 
 __all__ = ["FORMAT", "VERSION", "scene_to_json", "scene_from_json", "load_scene_json", "diff",
            "scenes_equal"]
@@ -77,6 +79,11 @@ class _Out:
             self.written.add(id(n))
             self.types[n.node_id] = n.type
         nd = nt.node_def(n.type)
+        if n.script_fields:
+            # a Script's own field declarations, in order (their values are in "fields")
+            out["script_fields"] = [{"event": f.event, "type": f.type, "name": f.name}
+                                    for f in n.script_fields]
+            nd = node_def_of(n)
         fields = {}
         for k, v in n.fields.items():
             if not nd.has_field(k):
@@ -105,7 +112,7 @@ class _Out:
             return float(v)
         if ftype in nt.NCOMP:
             return [_f32(x) for x in v]
-        if ftype == "SFString":
+        if ftype in ("SFString", "SFScript"):
             return str(v)
         if ftype == "SFURL":
             return {"od": v.od_id} if isinstance(v, ODUrl) else str(v)
@@ -308,7 +315,7 @@ class _In:
         self.depth += 1
         if self.depth > self.limits.max_depth:
             raise self.limit(path, "max_depth", self.depth, "nodes nested deeper than max_depth")
-        unknown = set(d) - {"node", "id", "DEF", "fields"}
+        unknown = set(d) - {"node", "id", "DEF", "fields", "script_fields"}
         if unknown:
             raise self.err(path, f"unknown key(s) {sorted(unknown)} in a node")
         t = self.get(d, "node", path, str, "the node type")
@@ -325,6 +332,8 @@ class _In:
                 raise self.err(path, "a DEF name needs an \"id\"")
             self.def_name(n.name, f"{path}.DEF")
         nd = nt.node_def(t)
+        if "script_fields" in d:
+            nd = self.script_fields(n, d["script_fields"], f"{path}.script_fields")
         fields = self.get(d, "fields", path, dict, "the node's fields", {})
         for k, fv in fields.items():
             fp = f"{path}.fields.{k}"
@@ -339,6 +348,29 @@ class _In:
             if n.name:
                 self.by_name[n.name] = n
         return n
+
+    def script_fields(self, n: Node, decls: Any, path: str):
+        """``"script_fields": [{"event": "eventIn", "type": "SFTime", "name": "act"}, ...]``:
+        a Script's own field declarations; returns the Script's field table with them."""
+        if n.type != "Script":
+            raise self.err(path, f"field declarations in a {n.type} node (only Script has them)")
+        if not isinstance(decls, list):
+            raise self.err(path, f"expected an array, found {_jtype(decls)}")
+        n.script_fields = []
+        for i, e in enumerate(decls):
+            ep = f"{path}[{i}]"
+            if not isinstance(e, dict) or set(e) != {"event", "type", "name"}:
+                raise self.err(ep, 'expected {"event", "type", "name"}')
+            ev, ft, name = e["event"], e["type"], e["name"]
+            if ev not in SCRIPT_EVENTS:
+                raise self.err(f"{ep}.event", f"expected one of {', '.join(SCRIPT_EVENTS)}")
+            if ft not in nt.FIELD_TYPE_CODES or ft in ("SFScript", "MFScript"):
+                raise self.err(f"{ep}.type", f"unknown field type {ft!r}")
+            if not isinstance(name, str) or not name or node_def_of(n).has_field(name):
+                raise self.err(f"{ep}.name", f"bad or repeated field name {name!r}")
+            n.script_fields.append(ProtoField(name, ft, ev, nt.parse_default(
+                ft, empty_default_text(ft))))
+        return node_def_of(n)
 
     def value(self, ftype: str, v: Any, path: str, ndt: str | None = None) -> Any:
         if ftype.startswith("MF"):
@@ -378,7 +410,7 @@ class _In:
                                      f"{_jtype(v)}" + (f" of {len(v)}" if isinstance(v, list)
                                                        else ""))
             return tuple(self.f32(x, f"{path}[{i}]", ftype) for i, x in enumerate(v))
-        if ftype == "SFString":
+        if ftype in ("SFString", "SFScript"):
             if not isinstance(v, str):
                 raise self.err(path, f"expected a string, found {_jtype(v)}")
             return self.string(v, path)

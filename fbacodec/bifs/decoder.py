@@ -381,6 +381,18 @@ class BifsDecoder:
                 count = r.read(nb, "route count")
                 self._check_count(r, count, 1 + 2 * max(1, self.config.node_id_bits), cpos)
                 routes = [self._route(r) for _ in range(count)]
+        if self.gpac_compat and len(routes) > 1:
+            # GPAC's scene graph keeps one route per (source, destination) pair: a repeated
+            # unnamed ROUTE is the same route (suite: bifs-timeline-mediacontrol-video codes
+            # FASTF.isActive TO SC.set_ff twice, MP4Box's decode lists it once)
+            seen, kept = set(), []
+            for rt in routes:
+                key = (rt.out_node, rt.out_field, rt.in_node, rt.in_field)
+                if key in seen and rt.route_id is None:
+                    continue
+                seen.add(key)
+                kept.append(rt)
+            routes = kept
         return routes
 
     def _indexed_value(self, r: BitReader, pos: int, cls):

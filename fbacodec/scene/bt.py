@@ -127,6 +127,11 @@ _COMMON_TOKEN = re.compile(r'(?:[ \t\r\n\f\v,]+|#[^\n]*)*+(?:([{}\[\]])|'
 _NUMTOK_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#]+')  # a number runs to a delimiter ('.' too)
 _STRING_RE = re.compile(r'"([^"\\]*(?:\\.[^"\\]*)*)"', re.S)
 _UNESCAPE = re.compile(r"\\(.)", re.S)
+# MP4Box's loader: a string ends at the first quote not right after a backslash, and only a
+# backslash before the quote is an escape (``\\`` stays two backslashes; suite:
+# bifs-text-unicode codes "& ' \\" > <" as  & ' \" > <)
+_MP4BOX_STRING_RE = re.compile(r'"((?:[^"\\]|\\(?!")|\\")*)"', re.S)
+
 # the pre-pass stops at strings and comments (skipped; the ids pragma is a comment) and at DEF
 _TOKEN_BOUNDARY = frozenset(' \t\r\n\f\v,{}[]"#.')
 # an MF field of numbers, fast path: only these characters, then numpy parses the numbers; the
@@ -309,14 +314,16 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
-            m = _STRING_RE.match(text, pos)
+            m = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
             body = m.group(1)
             if len(body) > self.limits.max_string_length:
                 raise self.limit("max_string_length", len(body), "string length",
                                  _Tok("str", "", pos, pos))
-            return _Tok("str", _UNESCAPE.sub(r"\1", body) if "\\" in body else body, pos, m.end())
+            if "\\" in body:
+                body = body.replace('\\"', '"') if self.mp4box else _UNESCAPE.sub(r"\1", body)
+            return _Tok("str", body, pos, m.end())
         m = (_NUMTOK_RE if c in "+-0123456789." else _WORD_RE).match(text, pos)
         word = m.group()
         if len(word) > self.limits.max_string_length:
@@ -365,7 +372,7 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
-                sm = _STRING_RE.match(text, i)
+                sm = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
                 pos = sm.end()

@@ -162,3 +162,31 @@ def results_for(name):
     rep = _report()
     r = rep.check_scene({"name": name}, SUITE)
     return r["decode"], (r["encode"], r["encode_detail"])
+
+
+def test_mp4box_string_escapes():
+    """MP4Box's loader ends a string at the first quote not right after a backslash and drops
+    only a backslash before the quote (suite: bifs-text-unicode writes "& ' \\\\" > <", MP4Box
+    codes & ' \\" > <); the default reading keeps VRML's escapes (\\\\ is one backslash)."""
+    from fbacodec.scene.bt import read_bt
+    src = r'''Group { children [ Shape { geometry Text { string ["& ' \\" > <" "a\\b" "c\"d"] } } ] }'''
+    doc = read_bt(src, mp4box=True)
+    text = doc.stream.access_units[0].commands[0].root.fields["children"][0].fields["geometry"]
+    assert text.fields["string"] == ["& ' \\\" > <", "a\\\\b", 'c"d']
+    plain = read_bt(r'''Group { children [ Shape { geometry Text { string ["a\\b" "c\"d"] } } ] }''')
+    text = plain.stream.access_units[0].commands[0].root.fields["children"][0].fields["geometry"]
+    assert text.fields["string"] == ["a\\b", 'c"d']
+
+
+@pytest.mark.parametrize("name", ["bifs-misc-UTF16-input", "bifs-text-unicode"])
+def test_latin1_scenes_encode_with_mp4box_strings(name):
+    """The two Latin-1 scenes (non-ASCII text, a backslash before a quote): read as MP4Box
+    reads them, they encode to MP4Box's bytes (BIFSConfig and every AU)."""
+    from fbacodec.containers.nhnt import read_nhnt
+    from fbacodec.scene.bt import read_bt
+    from fbacodec.scene.files import encode_scene
+    ref = read_nhnt(SUITE / name)
+    doc = read_bt((SUITE / f"{name}.bt").read_bytes().decode("latin-1"), mp4box=True)
+    enc = encode_scene(doc.stream, doc.config)
+    assert enc.dsi == ref.dsi and len(enc.samples) == len(ref.samples)
+    assert all(a.data == b.data for a, b in zip(enc.samples, ref.samples))

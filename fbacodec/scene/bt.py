@@ -1305,7 +1305,9 @@ class _Parser:
 
     def _indexed_value(self, fd: nt.FieldDef, what: str) -> Any:
         if fd.type == "MFNode":
-            return self.sf_node(fd.ndt, what, allow_null=False)
+            # one element coded as an SFNode, so NULL is codable (suite:
+            # bifs-command-route-add-children, REPLACE N2.children[0] BY NULL)
+            return self.sf_node(fd.ndt, what)
         return self.sf_value(fd.sftype, what)
 
     def replace(self, cmds: list) -> None:

@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 169
-MIN_ENCODED = 161
+MIN_DECODED = 170
+MIN_ENCODED = 162
 
 
 def _report():
@@ -190,3 +190,19 @@ def test_latin1_scenes_encode_with_mp4box_strings(name):
     enc = encode_scene(doc.stream, doc.config)
     assert enc.dsi == ref.dsi and len(enc.samples) == len(ref.samples)
     assert all(a.data == b.data for a, b in zip(enc.samples, ref.samples))
+
+
+def test_indexed_replace_by_null():
+    """REPLACE N.children[i] BY NULL: the element is coded as an SFNode, NULL included (suite:
+    bifs-command-route-add-children, now exact both ways)."""
+    from fbacodec.bifs.codec import decode_stream, encode_stream
+    from fbacodec.scene.bt import read_bt
+    from fbacodec.scene.model import IndexedValueReplace
+    doc = read_bt("Group { children [ DEF T Transform2D { children [ Group {} ] } ] }\n"
+                  "AT 100 { REPLACE T.children[0] BY NULL }")
+    (cmd,) = doc.stream.access_units[1].commands
+    assert isinstance(cmd, IndexedValueReplace) and cmd.value is None and cmd.position == 0
+    back = decode_stream(encode_stream(doc.stream))
+    (cmd2,) = back.access_units[1].commands
+    assert isinstance(cmd2, IndexedValueReplace) and cmd2.value is None
+    assert results_for("bifs-command-route-add-children") == ("ok", ("ok", "plain"))

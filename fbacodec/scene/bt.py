@@ -1171,21 +1171,24 @@ class _Parser:
             if self.is_punct("["):
                 break
             self.next()
-        self.skip_balanced()
+        # only the square brackets count: GPAC's dumps of some descriptors (ociDescr's
+        # DefaultDescriptor, suite: bifs-timeline-mediasensor-segment_dec.bt) leave braces open
+        self.skip_balanced("[]")
 
-    def skip_balanced(self) -> None:
-        """Read past one value: a word/number/string, or a bracketed/braced group."""
+    def skip_balanced(self, pairs: str = "[]{}") -> None:
+        """Read past one value: a word/number/string, or a group bracketed by ``pairs``."""
+        opening, closing = pairs[0::2], pairs[1::2]
         t = self.next()
-        if t.kind != "punct" or t.text not in "[{":
+        if t.kind != "punct" or t.text not in opening:
             return
         depth = 1
         while depth:
             t = self.next()
             if t.kind == "eof":
                 raise self.expected("a closing bracket", t)
-            if t.kind == "punct" and t.text in "[{":
+            if t.kind == "punct" and t.text in opening:
                 depth += 1
-            elif t.kind == "punct" and t.text in "]}":
+            elif t.kind == "punct" and t.text in closing:
                 depth -= 1
 
     def at_block(self) -> AccessUnit:

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 170
+MIN_DECODED = 172
 MIN_ENCODED = 162
 
 
@@ -206,3 +206,15 @@ def test_indexed_replace_by_null():
     (cmd2,) = back.access_units[1].commands
     assert isinstance(cmd2, IndexedValueReplace) and cmd2.value is None
     assert results_for("bifs-command-route-add-children") == ("ok", ("ok", "plain"))
+
+
+def test_od_command_with_open_braces_is_skipped():
+    """GPAC's dump of an ociDescr DefaultDescriptor leaves braces open; the OD command is
+    skipped by its square brackets, so the scene stream after it is read (suite:
+    bifs-timeline-mediasensor-segment, now decoded exactly)."""
+    from fbacodec.scene.bt import read_bt
+    doc = read_bt("Group {}\nAT 10 {\n UPDATE OD [\n  ObjectDescriptor {\n   ociDescr [\n"
+                  "    DefaultDescriptor {\n     data \n   ]\n  }\n ]\n"
+                  " REPLACE SCENE BY OrderedGroup {}\n}\n")
+    assert [type(c).__name__ for c in doc.stream.access_units[1].commands] == ["SceneReplace"]
+    assert results_for("bifs-timeline-mediasensor-segment")[0] == "ok"

@@ -276,6 +276,8 @@ class _Parser:
         self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
         self.scene_protos: list[Proto] = []
         self.od_only_block = False
+        self.main_es_id = 1                 # AT ... IN <ES_ID>: the stream read
+        self.warned_stream = False
         self.node_ids, self.route_ids = self._prepass()
 
     # positions and errors
@@ -947,6 +949,10 @@ class _Parser:
         if self.is_word("InitialObjectDescriptor"):
             self.next()
             doc.iod = self.descriptor_body("InitialObjectDescriptor")
+            es = _scene_es(doc.iod)
+            es_id = _ci(es, "ES_ID") if es is not None else None
+            if isinstance(es_id, int):
+                self.main_es_id = es_id
         roots: list[Node] = []
         top_routes: list[Route] = []
         aus: list[AccessUnit] = []
@@ -1207,7 +1213,26 @@ class _Parser:
         if time >= 1 << 63:
             raise self.error(f"AT time {t.text} does not fit 63 bits", t)
         if self.is_word("IN"):
-            raise self.error("AT ... IN <stream> (several streams) is not supported")
+            # the block belongs to the stream of that ES_ID: the main scene stream's (the
+            # IOD's first scene ES_Descriptor, ES_ID 1 without one) is read, another stream's
+            # block is skipped with one warning (suite: bifs-linking-animationstream, ES 5)
+            self.next()
+            et = self.peek()
+            if et.kind != "num" or not _INT.match(et.text):
+                raise self.expected("an ES_ID after AT ... IN", et)
+            self.next()
+            es_id = self.int_text(et)
+            if es_id != self.main_es_id:
+                if not self.warned_stream:
+                    self.warned_stream = True
+                    warnings.warn(f"{self.source}:{self.line_col(t.pos)[0]}: AT blocks of "
+                                  f"stream ES_ID {es_id} (not the main scene stream, ES_ID "
+                                  f"{self.main_es_id}) skipped", FormatWarning, stacklevel=4)
+                if not self.is_punct("{"):
+                    raise self.expected("'{' opening the AT block")
+                self.skip_balanced("{}")
+                self.od_only_block = True
+                return AccessUnit(time, [], rap)
         self.expect_punct("{", "opening the AT block")
         cmds: list = []
         skipped = False

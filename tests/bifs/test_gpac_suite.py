@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 172
-MIN_ENCODED = 162
+MIN_DECODED = 174
+MIN_ENCODED = 164
 
 
 def _report():
@@ -218,3 +218,24 @@ def test_od_command_with_open_braces_is_skipped():
                   " REPLACE SCENE BY OrderedGroup {}\n}\n")
     assert [type(c).__name__ for c in doc.stream.access_units[1].commands] == ["SceneReplace"]
     assert results_for("bifs-timeline-mediasensor-segment")[0] == "ok"
+
+
+def test_at_blocks_of_other_streams_are_skipped():
+    """AT t IN <ES_ID>: the main scene stream's blocks (the IOD's first scene ES_Descriptor)
+    are read, another stream's skipped with one warning; bifs-linking-animationstream (a
+    second BIFS stream, ES 5) and bifs-misc-sub-import are then exact both ways."""
+    from fbacodec.errors import FormatWarning, ParseError
+    from fbacodec.scene.bt import read_bt
+    iod = ("InitialObjectDescriptor { objectDescriptorID 1 esDescr [ ES_Descriptor { ES_ID 7 "
+           "decConfigDescr DecoderConfigDescriptor { streamType 3 } } ] }\n")
+    src = iod + ("AT 0 IN 7 { REPLACE SCENE BY Group {} }\n"
+                 "AT 40 IN 9 { REPLACE SCENE BY OrderedGroup {} }\n"
+                 "AT 80 IN 7 { REPLACE SCENE BY OrderedGroup {} }\n")
+    with pytest.warns(FormatWarning, match="ES_ID 9"):
+        doc = read_bt(src)
+    assert [au.time for au in doc.stream.access_units] == [0, 80]
+    with pytest.raises(ParseError, match="an ES_ID after AT"):
+        read_bt(iod + "AT 0 IN x { }")
+    for name in ("bifs-linking-animationstream", "bifs-misc-sub-import"):
+        dec, (enc, _) = results_for(name)
+        assert (dec, enc) == ("ok", "ok"), name

@@ -1417,6 +1417,19 @@ class _Parser:
             raise self.limit("max_depth", self.depth, "descriptors nested deeper than max_depth")
         self.expect_punct("{", f"after {dtype}")
         out: dict[str, Any] = {"_type": dtype}
+        if dtype == "DefaultDescriptor":
+            # GPAC dumps a DefaultDescriptor (ociDescr, langDescr) as "DefaultDescriptor {"
+            # and, at most, "data" with no value, never closed (suite: bifs-od-language-code,
+            # bifs-timeline-mediacontrol-inline-segments-inline _dec.bt); only a "data" with a
+            # value is read as a closed block
+            if self.is_word("data") and self.peek(1).kind in ("str", "num"):
+                self.next()
+                out["data"] = self.descriptor_value("data")
+                self.expect_punct("}", "closing the DefaultDescriptor")
+            elif self.is_word("data"):
+                self.next()
+            self.depth -= 1
+            return out
         while not self.is_punct("}"):
             kt = self.expect_word(f"a {dtype} field name or '}}'")
             out[kt.text] = self.descriptor_value(kt.text)

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 174
+MIN_DECODED = 176
 MIN_ENCODED = 164
 
 
@@ -239,3 +239,23 @@ def test_at_blocks_of_other_streams_are_skipped():
     for name in ("bifs-linking-animationstream", "bifs-misc-sub-import"):
         dec, (enc, _) = results_for(name)
         assert (dec, enc) == ("ok", "ok"), name
+
+
+def test_gpac_dump_of_default_descriptors():
+    """GPAC dumps a DefaultDescriptor unclosed ("DefaultDescriptor {", at most "data" without a
+    value); the IOD around it is still read (suite: bifs-od-language-code and
+    bifs-timeline-mediacontrol-inline-segments-inline now decode exactly)."""
+    from fbacodec.scene.bt import read_bt
+    iod = ("InitialObjectDescriptor {\n objectDescriptorID 1\n esDescr [\n  ES_Descriptor {\n"
+           "   ES_ID 3\n   decConfigDescr DecoderConfigDescriptor { streamType 3 }\n"
+           "   langDescr DefaultDescriptor {\n  }\n ]\n ociDescr [\n  DefaultDescriptor {\n"
+           "  DefaultDescriptor {\n   data \n ]\n}\nGroup {}\n")
+    doc = read_bt(iod)
+    es = doc.iod["esDescr"][0]
+    assert es["ES_ID"] == 3 and es["langDescr"] == {"_type": "DefaultDescriptor"}
+    assert len(doc.iod["ociDescr"]) == 2
+    closed = read_bt('InitialObjectDescriptor { ociDescr [ DefaultDescriptor { data "x" } ] }\n'
+                     "Group {}")
+    assert closed.iod["ociDescr"][0]["data"] == "x"
+    for name in ("bifs-od-language-code", "bifs-timeline-mediacontrol-inline-segments-inline"):
+        assert results_for(name)[0] == "ok", name

@@ -18,6 +18,8 @@ from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer
                     MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
                     ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage)
 
+_FLT_MAX = 3.4028234663852886e38      # the float32 quantiser's largest range
+
 __all__ = ["BifsEncoder"]
 
 # ============================================================================================
@@ -818,6 +820,11 @@ class BifsEncoder:
                 f"decode to a bound (bifs.md §4.7: this node-table entry has unset bounds 0, 0); "
                 f"switch the QP's {Q.QP_FLAGS[cat][0]} off for this node, or use gpac_compat "
                 f"to reproduce GPAC's collapse")
+        if any(not float(bmax[c]) - float(bmin[c]) <= _FLT_MAX for c in range(n)):
+            # the QP's default bounds (+-FLT_MAX) span more than a float32: no step exists
+            raise EncodeError(
+                f"{where}: the quantisation range [{bmin}, {bmax}] is too wide to quantise "
+                f"with {nbits} bits (give the QP finite {Q.QP_FLAGS[cat][0]} bounds)")
         for c in range(n):
             w.write(Q.quantize(float(comps[c]), bmin[c], bmax[c], nbits), nbits)
 

@@ -67,7 +67,8 @@ from ..errors import EncodeError, FormatWarning, ParseError
 from ..float32 import format_float32, format_float32_array, to_float32
 from ..limits import LimitError, Limits, resolve
 from ..bifs import nodetables as nt
-from ..bifs.coding import proto_node_def
+from ..bifs.coding import node_def_of, proto_node_def
+from ..bifs.script import empty_default_text
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
@@ -127,6 +128,11 @@ _COMMON_TOKEN = re.compile(r'(?:[ \t\r\n\f\v,]+|#[^\n]*)*+(?:([{}\[\]])|'
 _NUMTOK_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#]+')  # a number runs to a delimiter ('.' too)
 _STRING_RE = re.compile(r'"([^"\\]*(?:\\.[^"\\]*)*)"', re.S)
 _UNESCAPE = re.compile(r"\\(.)", re.S)
+# MP4Box's loader: a string ends at the first quote not right after a backslash, and only a
+# backslash before the quote is an escape (``\\`` stays two backslashes; suite:
+# bifs-text-unicode codes "& ' \\" > <" as  & ' \" > <)
+_MP4BOX_STRING_RE = re.compile(r'"((?:[^"\\]|\\(?!")|\\")*)"', re.S)
+
 # the pre-pass stops at strings and comments (skipped; the ids pragma is a comment) and at DEF
 _TOKEN_BOUNDARY = frozenset(' \t\r\n\f\v,{}[]"#.')
 # an MF field of numbers, fast path: only these characters, then numpy parses the numbers; the
@@ -227,7 +233,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
 
 def _node_def(node: Node) -> nt.NodeDef:
     """The field table of ``node`` (its PROTO's interface for an instance)."""
-    return proto_node_def(node.proto) if node.proto is not None else nt.node_def(node.type)
+    return node_def_of(node)
 
 
 def _node_in_ndt(node_type: str, ndt: str | None) -> bool:
@@ -241,6 +247,8 @@ _OD_COMMAND_TARGETS = frozenset(("OD", "ESD", "IPMPD", "IPMPDX"))
 _EMPTY_DEFAULT = {"SFBool": "FALSE", "SFString": '""', "SFURL": '""', "SFNode": "NULL",
                   "SFImage": "0 0 0", "SFVec2f": "0 0", "SFVec3f": "0 0 0", "SFColor": "0 0 0",
                   "SFRotation": "0 0 1 0", "SFVec4f": "0 0 0 0"}
+_SCRIPT_EVENTS = {"field": "field", "eventIn": "eventIn", "eventOut": "eventOut",
+                  "inputOnly": "eventIn", "outputOnly": "eventOut", "initializeOnly": "field"}
 _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "eventIn",
                   "eventOut": "eventOut", "inputOnly": "eventIn", "outputOnly": "eventOut",
                   "initializeOnly": "field", "inputOutput": "exposedField"}
@@ -270,6 +278,8 @@ class _Parser:
         self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
         self.scene_protos: list[Proto] = []
         self.od_only_block = False
+        self.main_es_id = 1                 # AT ... IN <ES_ID>: the stream read
+        self.warned_stream = False
         self.node_ids, self.route_ids = self._prepass()
 
     # positions and errors
@@ -308,14 +318,16 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
-            m = _STRING_RE.match(text, pos)
+            m = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
             body = m.group(1)
             if len(body) > self.limits.max_string_length:
                 raise self.limit("max_string_length", len(body), "string length",
                                  _Tok("str", "", pos, pos))
-            return _Tok("str", _UNESCAPE.sub(r"\1", body) if "\\" in body else body, pos, m.end())
+            if "\\" in body:
+                body = body.replace('\\"', '"') if self.mp4box else _UNESCAPE.sub(r"\1", body)
+            return _Tok("str", body, pos, m.end())
         m = (_NUMTOK_RE if c in "+-0123456789." else _WORD_RE).match(text, pos)
         word = m.group()
         if len(word) > self.limits.max_string_length:
@@ -364,7 +376,7 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
-                sm = _STRING_RE.match(text, i)
+                sm = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
                 pos = sm.end()
@@ -540,6 +552,13 @@ class _Parser:
             return self.sf_node(ndt, what)
         if ftype == "SFCommandBuffer":
             return self.command_buffer(what)
+        if ftype == "SFScript":
+            # the script text, kept as written (the SFScript coder reads it)
+            t = self.peek()
+            if t.kind != "str":
+                raise self.expected(f"a script string ({what})")
+            self.next()
+            return t.text
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:
@@ -808,6 +827,11 @@ class _Parser:
                 raise self.error("a PROTO cannot be declared inside a node", ft)
             self.next()
             fd = _field_of(nd, ft.text)
+            if fd is None and proto is None and t.text == "Script" and \
+                    ft.text in _SCRIPT_EVENTS:
+                self.script_declaration(node, ft)
+                nd = _node_def(node)
+                continue
             if fd is None:
                 raise self.error(f"unknown field {ft.text!r} of node {t.text}; expected one of "
                                  f"{', '.join(f.name for f in nd.fields)}", ft)
@@ -927,6 +951,10 @@ class _Parser:
         if self.is_word("InitialObjectDescriptor"):
             self.next()
             doc.iod = self.descriptor_body("InitialObjectDescriptor")
+            es = _scene_es(doc.iod)
+            es_id = _ci(es, "ES_ID") if es is not None else None
+            if isinstance(es_id, int):
+                self.main_es_id = es_id
         roots: list[Node] = []
         top_routes: list[Route] = []
         aus: list[AccessUnit] = []
@@ -1097,6 +1125,28 @@ class _Parser:
         self.protos[proto.name] = proto
         return proto
 
+    def script_declaration(self, node: Node, et: _Tok) -> None:
+        """``eventIn SFTime act``, ``eventOut SFFloat x``, ``field SFInt32 count 0``: one of a
+        Script's own fields (VRML's ``inputOnly``/``outputOnly``/``initializeOnly`` too); a
+        field takes a value (or ``IS`` inside a PROTO), events take none."""
+        ev = _SCRIPT_EVENTS[et.text]
+        tt = self.expect_word("a field type")
+        if tt.text not in nt.FIELD_TYPE_CODES or tt.text in ("SFScript", "MFScript"):
+            raise self.error(f"unknown field type {tt.text!r} in a Script field declaration", tt)
+        fn = self.expect_word("a field name")
+        if _field_of(_node_def(node), fn.text) is not None:
+            raise self.error(f"Script field {fn.text!r} declared twice", fn)
+        pf = ProtoField(fn.text, tt.text, ev, nt.parse_default(tt.text,
+                                                              empty_default_text(tt.text)))
+        if node.script_fields is None:
+            node.script_fields = []
+        node.script_fields.append(pf)
+        fd = _node_def(node).field(fn.text)
+        if self.is_word("IS"):
+            node.fields[fd.name] = self.is_binding(fd, "Script")
+        elif ev == "field":
+            node.fields[fd.name] = self.field_value(fd, f"Script.{fd.name}")
+
     def is_binding(self, fd: nt.FieldDef, ntype: str) -> IS:
         t = self.next()                                          # IS
         if not self.proto_stack:
@@ -1129,21 +1179,24 @@ class _Parser:
             if self.is_punct("["):
                 break
             self.next()
-        self.skip_balanced()
+        # only the square brackets count: GPAC's dumps of some descriptors (ociDescr's
+        # DefaultDescriptor, suite: bifs-timeline-mediasensor-segment_dec.bt) leave braces open
+        self.skip_balanced("[]")
 
-    def skip_balanced(self) -> None:
-        """Read past one value: a word/number/string, or a bracketed/braced group."""
+    def skip_balanced(self, pairs: str = "[]{}") -> None:
+        """Read past one value: a word/number/string, or a group bracketed by ``pairs``."""
+        opening, closing = pairs[0::2], pairs[1::2]
         t = self.next()
-        if t.kind != "punct" or t.text not in "[{":
+        if t.kind != "punct" or t.text not in opening:
             return
         depth = 1
         while depth:
             t = self.next()
             if t.kind == "eof":
                 raise self.expected("a closing bracket", t)
-            if t.kind == "punct" and t.text in "[{":
+            if t.kind == "punct" and t.text in opening:
                 depth += 1
-            elif t.kind == "punct" and t.text in "]}":
+            elif t.kind == "punct" and t.text in closing:
                 depth -= 1
 
     def at_block(self) -> AccessUnit:
@@ -1162,7 +1215,26 @@ class _Parser:
         if time >= 1 << 63:
             raise self.error(f"AT time {t.text} does not fit 63 bits", t)
         if self.is_word("IN"):
-            raise self.error("AT ... IN <stream> (several streams) is not supported")
+            # the block belongs to the stream of that ES_ID: the main scene stream's (the
+            # IOD's first scene ES_Descriptor, ES_ID 1 without one) is read, another stream's
+            # block is skipped with one warning (suite: bifs-linking-animationstream, ES 5)
+            self.next()
+            et = self.peek()
+            if et.kind != "num" or not _INT.match(et.text):
+                raise self.expected("an ES_ID after AT ... IN", et)
+            self.next()
+            es_id = self.int_text(et)
+            if es_id != self.main_es_id:
+                if not self.warned_stream:
+                    self.warned_stream = True
+                    warnings.warn(f"{self.source}:{self.line_col(t.pos)[0]}: AT blocks of "
+                                  f"stream ES_ID {es_id} (not the main scene stream, ES_ID "
+                                  f"{self.main_es_id}) skipped", FormatWarning, stacklevel=4)
+                if not self.is_punct("{"):
+                    raise self.expected("'{' opening the AT block")
+                self.skip_balanced("{}")
+                self.od_only_block = True
+                return AccessUnit(time, [], rap)
         self.expect_punct("{", "opening the AT block")
         cmds: list = []
         skipped = False
@@ -1263,7 +1335,9 @@ class _Parser:
 
     def _indexed_value(self, fd: nt.FieldDef, what: str) -> Any:
         if fd.type == "MFNode":
-            return self.sf_node(fd.ndt, what, allow_null=False)
+            # one element coded as an SFNode, so NULL is codable (suite:
+            # bifs-command-route-add-children, REPLACE N2.children[0] BY NULL)
+            return self.sf_node(fd.ndt, what)
         return self.sf_value(fd.sftype, what)
 
     def replace(self, cmds: list) -> None:
@@ -1345,6 +1419,19 @@ class _Parser:
             raise self.limit("max_depth", self.depth, "descriptors nested deeper than max_depth")
         self.expect_punct("{", f"after {dtype}")
         out: dict[str, Any] = {"_type": dtype}
+        if dtype == "DefaultDescriptor":
+            # GPAC dumps a DefaultDescriptor (ociDescr, langDescr) as "DefaultDescriptor {"
+            # and, at most, "data" with no value, never closed (suite: bifs-od-language-code,
+            # bifs-timeline-mediacontrol-inline-segments-inline _dec.bt); only a "data" with a
+            # value is read as a closed block
+            if self.is_word("data") and self.peek(1).kind in ("str", "num"):
+                self.next()
+                out["data"] = self.descriptor_value("data")
+                self.expect_punct("}", "closing the DefaultDescriptor")
+            elif self.is_word("data"):
+                self.next()
+            self.depth -= 1
+            return out
         while not self.is_punct("}"):
             kt = self.expect_word(f"a {dtype} field name or '}}'")
             out[kt.text] = self.descriptor_value(kt.text)
@@ -1581,11 +1668,23 @@ class _Writer:
         if not nt.is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
         nd = _node_def(node)
-        if not node.fields:
+        if not node.fields and not node.script_fields:
             self.lines.append(f"{pad}{prefix}{head} {{}}")
             return
         self.lines.append(f"{pad}{prefix}{head} {{")
+        declared = set()
+        for pf in node.script_fields or ():
+            # a Script's own fields first, as GPAC writes them; a field carries its value
+            fd = nd.field(pf.name)
+            declared.add(pf.name)
+            if pf.event != "field":
+                self.lines.append(f"{pad} {pf.event} {pf.type} {pf.name}")
+            else:
+                value = node.fields.get(pf.name, fd.default)
+                self.field_text(fd, value, indent + 1, f"field {pf.type} {pf.name} ")
         for fname, value in node.fields.items():
+            if fname in declared:
+                continue
             if not nd.has_field(fname):
                 raise EncodeError(f"node {node.type} has no field {fname!r}")
             self.field_text(nd.field(fname), value, indent + 1, f"{fname} ")
@@ -1652,7 +1751,7 @@ def sf_text(ftype: str, v: Any) -> str:
         return repr(float(v))
     if ftype in nt.NCOMP:
         return " ".join(format_float32(x) for x in v)
-    if ftype == "SFString":
+    if ftype in ("SFString", "SFScript"):
         return _quote(v)
     if ftype == "SFURL":
         if isinstance(v, ODUrl):

@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 155
-MIN_ENCODED = 161
+MIN_DECODED = 176
+MIN_ENCODED = 164
 
 
 def _report():
@@ -162,3 +162,100 @@ def results_for(name):
     rep = _report()
     r = rep.check_scene({"name": name}, SUITE)
     return r["decode"], (r["encode"], r["encode_detail"])
+
+
+def test_mp4box_string_escapes():
+    """MP4Box's loader ends a string at the first quote not right after a backslash and drops
+    only a backslash before the quote (suite: bifs-text-unicode writes "& ' \\\\" > <", MP4Box
+    codes & ' \\" > <); the default reading keeps VRML's escapes (\\\\ is one backslash)."""
+    from fbacodec.scene.bt import read_bt
+    src = r'''Group { children [ Shape { geometry Text { string ["& ' \\" > <" "a\\b" "c\"d"] } } ] }'''
+    doc = read_bt(src, mp4box=True)
+    text = doc.stream.access_units[0].commands[0].root.fields["children"][0].fields["geometry"]
+    assert text.fields["string"] == ["& ' \\\" > <", "a\\\\b", 'c"d']
+    plain = read_bt(r'''Group { children [ Shape { geometry Text { string ["a\\b" "c\"d"] } } ] }''')
+    text = plain.stream.access_units[0].commands[0].root.fields["children"][0].fields["geometry"]
+    assert text.fields["string"] == ["a\\b", 'c"d']
+
+
+@pytest.mark.parametrize("name", ["bifs-misc-UTF16-input", "bifs-text-unicode"])
+def test_latin1_scenes_encode_with_mp4box_strings(name):
+    """The two Latin-1 scenes (non-ASCII text, a backslash before a quote): read as MP4Box
+    reads them, they encode to MP4Box's bytes (BIFSConfig and every AU)."""
+    from fbacodec.containers.nhnt import read_nhnt
+    from fbacodec.scene.bt import read_bt
+    from fbacodec.scene.files import encode_scene
+    ref = read_nhnt(SUITE / name)
+    doc = read_bt((SUITE / f"{name}.bt").read_bytes().decode("latin-1"), mp4box=True)
+    enc = encode_scene(doc.stream, doc.config)
+    assert enc.dsi == ref.dsi and len(enc.samples) == len(ref.samples)
+    assert all(a.data == b.data for a, b in zip(enc.samples, ref.samples))
+
+
+def test_indexed_replace_by_null():
+    """REPLACE N.children[i] BY NULL: the element is coded as an SFNode, NULL included (suite:
+    bifs-command-route-add-children, now exact both ways)."""
+    from fbacodec.bifs.codec import decode_stream, encode_stream
+    from fbacodec.scene.bt import read_bt
+    from fbacodec.scene.model import IndexedValueReplace
+    doc = read_bt("Group { children [ DEF T Transform2D { children [ Group {} ] } ] }\n"
+                  "AT 100 { REPLACE T.children[0] BY NULL }")
+    (cmd,) = doc.stream.access_units[1].commands
+    assert isinstance(cmd, IndexedValueReplace) and cmd.value is None and cmd.position == 0
+    back = decode_stream(encode_stream(doc.stream))
+    (cmd2,) = back.access_units[1].commands
+    assert isinstance(cmd2, IndexedValueReplace) and cmd2.value is None
+    assert results_for("bifs-command-route-add-children") == ("ok", ("ok", "plain"))
+
+
+def test_od_command_with_open_braces_is_skipped():
+    """GPAC's dump of an ociDescr DefaultDescriptor leaves braces open; the OD command is
+    skipped by its square brackets, so the scene stream after it is read (suite:
+    bifs-timeline-mediasensor-segment, now decoded exactly)."""
+    from fbacodec.scene.bt import read_bt
+    doc = read_bt("Group {}\nAT 10 {\n UPDATE OD [\n  ObjectDescriptor {\n   ociDescr [\n"
+                  "    DefaultDescriptor {\n     data \n   ]\n  }\n ]\n"
+                  " REPLACE SCENE BY OrderedGroup {}\n}\n")
+    assert [type(c).__name__ for c in doc.stream.access_units[1].commands] == ["SceneReplace"]
+    assert results_for("bifs-timeline-mediasensor-segment")[0] == "ok"
+
+
+def test_at_blocks_of_other_streams_are_skipped():
+    """AT t IN <ES_ID>: the main scene stream's blocks (the IOD's first scene ES_Descriptor)
+    are read, another stream's skipped with one warning; bifs-linking-animationstream (a
+    second BIFS stream, ES 5) and bifs-misc-sub-import are then exact both ways."""
+    from fbacodec.errors import FormatWarning, ParseError
+    from fbacodec.scene.bt import read_bt
+    iod = ("InitialObjectDescriptor { objectDescriptorID 1 esDescr [ ES_Descriptor { ES_ID 7 "
+           "decConfigDescr DecoderConfigDescriptor { streamType 3 } } ] }\n")
+    src = iod + ("AT 0 IN 7 { REPLACE SCENE BY Group {} }\n"
+                 "AT 40 IN 9 { REPLACE SCENE BY OrderedGroup {} }\n"
+                 "AT 80 IN 7 { REPLACE SCENE BY OrderedGroup {} }\n")
+    with pytest.warns(FormatWarning, match="ES_ID 9"):
+        doc = read_bt(src)
+    assert [au.time for au in doc.stream.access_units] == [0, 80]
+    with pytest.raises(ParseError, match="an ES_ID after AT"):
+        read_bt(iod + "AT 0 IN x { }")
+    for name in ("bifs-linking-animationstream", "bifs-misc-sub-import"):
+        dec, (enc, _) = results_for(name)
+        assert (dec, enc) == ("ok", "ok"), name
+
+
+def test_gpac_dump_of_default_descriptors():
+    """GPAC dumps a DefaultDescriptor unclosed ("DefaultDescriptor {", at most "data" without a
+    value); the IOD around it is still read (suite: bifs-od-language-code and
+    bifs-timeline-mediacontrol-inline-segments-inline now decode exactly)."""
+    from fbacodec.scene.bt import read_bt
+    iod = ("InitialObjectDescriptor {\n objectDescriptorID 1\n esDescr [\n  ES_Descriptor {\n"
+           "   ES_ID 3\n   decConfigDescr DecoderConfigDescriptor { streamType 3 }\n"
+           "   langDescr DefaultDescriptor {\n  }\n ]\n ociDescr [\n  DefaultDescriptor {\n"
+           "  DefaultDescriptor {\n   data \n ]\n}\nGroup {}\n")
+    doc = read_bt(iod)
+    es = doc.iod["esDescr"][0]
+    assert es["ES_ID"] == 3 and es["langDescr"] == {"_type": "DefaultDescriptor"}
+    assert len(doc.iod["ociDescr"]) == 2
+    closed = read_bt('InitialObjectDescriptor { ociDescr [ DefaultDescriptor { data "x" } ] }\n'
+                     "Group {}")
+    assert closed.iod["ociDescr"][0]["data"] == "x"
+    for name in ("bifs-od-language-code", "bifs-timeline-mediacontrol-inline-segments-inline"):
+        assert results_for(name)[0] == "ok", name

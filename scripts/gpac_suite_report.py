@@ -124,8 +124,11 @@ def check_encode(name: str, suite: Path = SUITE):
 
     def go():
         ref = read_nhnt(suite / name)
-        doc = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt")
-        d = first_difference(encode_scene(doc.stream, doc.config), ref)
+        try:
+            doc = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt")
+            d = first_difference(encode_scene(doc.stream, doc.config), ref)
+        except FbaCodecError as e:         # e.g. MP4Box's Latin-1 strings: only its reading works
+            d = str(e)
         if d is None:
             return True, "plain"
         try:

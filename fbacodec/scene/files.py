@@ -127,7 +127,9 @@ def parse_scene(data: bytes, kind: str, name: str = "<input>", path: str | None 
                 *, gpac_compat: bool = False) -> Scene:
     """Parse scene file bytes of ``kind`` (``bt``, ``scene``, ``bifs``, ``nhnt``)."""
     if kind == "bt":
-        doc = read_bt(_text(data, name), name)
+        # gpac_compat: read the text as MP4Box's loader does (its node numbering, its string
+        # escapes), so that the encoder can reproduce MP4Box's bytes
+        doc = read_bt(_text(data, name), name, mp4box=gpac_compat)
         meta = {"kind": "bt", "source": name, "names": dict(doc.names), "iod": doc.iod,
                 "vrml": doc.vrml}
         return Scene(doc.stream, doc.config, meta)

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..bits import bitsize
 from ..scene.model import AccessUnit, BifsConfig, BifsStream, Node, SceneReplace
-from ..tables import bap_by_name, faps
+from ..tables import FAP_FEATURE_POINT, bap_by_name, faps
 
 __all__ = ["FEATURE_POINTS", "synthetic_face", "synthetic_body", "feature_points",
            "ring_sphere", "LOW_LEVEL_FAPS", "TRANSFORM_FAPS"]
@@ -102,18 +102,6 @@ _FP_SPEC: tuple = (
 )
 FEATURE_POINTS: tuple[str, ...] = tuple(name for name, _, _ in _FP_SPEC)
 
-# which feature point each low-level FAP moves (the FAP table of ISO/IEC 14496-2)
-_FAP_FP = {
-    3: "2.1", 4: "2.2", 5: "2.3", 6: "2.4", 7: "2.5", 8: "2.6", 9: "2.7", 10: "2.8", 11: "2.9",
-    12: "2.4", 13: "2.5", 14: "2.1", 15: "2.1", 16: "2.3", 17: "2.2", 18: "2.10", 19: "3.1",
-    20: "3.2", 21: "3.3", 22: "3.4", 23: "3.5", 24: "3.6", 25: "3.5", 26: "3.6", 27: "3.5",
-    28: "3.6", 29: "3.5", 30: "3.6", 31: "4.1", 32: "4.2", 33: "4.3", 34: "4.4", 35: "4.5",
-    36: "4.6", 37: "4.1", 38: "4.2", 39: "5.1", 40: "5.2", 41: "5.3", 42: "5.4", 43: "6.1",
-    44: "6.1", 45: "6.1", 46: "6.2", 47: "6.3", 48: "7.1", 49: "7.1", 50: "7.1", 51: "8.1",
-    52: "8.2", 53: "8.3", 54: "8.4", 55: "8.5", 56: "8.6", 57: "8.7", 58: "8.8", 59: "8.3",
-    60: "8.4", 61: "9.1", 62: "9.2", 63: "9.3", 64: "9.3", 65: "10.1", 66: "10.2", 67: "10.3",
-    68: "10.4",
-}
 
 _DIRECTIONS = {"down": (0.0, -1.0, 0.0), "up": (0.0, 1.0, 0.0), "left": (1.0, 0.0, 0.0),
                "right": (-1.0, 0.0, 0.0), "forward": (0.0, 0.0, 1.0)}
@@ -514,7 +502,7 @@ def synthetic_face(n_vertices: int = 10000, *, with_tables: bool = True, quantis
             if k not in (23, 24, 25, 26, 48, 49, 50):
                 shape_name, radius = _fap_region(k, row.group)
                 shape, pts = shapes[shape_name]
-                centre = fps[_FAP_FP[k]]
+                centre = fps[FAP_FEATURE_POINT[k]]
                 fields["faceDefMesh"] = [_face_def_mesh(row, pts, centre, radius, shape)]
             tables.append(Node("FaceDefTables", fields))
 

@@ -535,15 +535,7 @@ class BifsEncoder:
         for v in range(1, version):
             w.write(0, ndt_table(ndt, v)[0])
         w.write(code, ndt_table(ndt, version)[0])
-        if node.node_id is not None:
-            w.write(1, 1)
-            self._write_id(w, node.node_id, f"DEF {node.type}")
-            if s.use_names:
-                self._name(w, node.name if node.name is not None else f"N{node.node_id - 1}")
-            self.written.add(node.node_id)
-            s.nodes[node.node_id] = node
-        else:
-            w.write(0, 1)
+        self._def(w, node)
         if node.type == "Script":
             # decoding SFScript is done (fbacodec.bifs.script); coding JavaScript text into
             # its syntax tree as GPAC does (script_enc.c's own expression parser) is not
@@ -560,10 +552,23 @@ class BifsEncoder:
         if is_coord:
             s._qp14_enter(False)
 
+    def _def(self, w: BitWriter, node: Node) -> None:
+        """isReused = 0 was written: the DEF flag, and for a DEF'd node its ID (and name under
+        useNames, GPAC's ``N<id-1>`` when it has none); the node is then known by its ID."""
+        s = self.s
+        if node.node_id is None:
+            w.write(0, 1)
+            return
+        w.write(1, 1)
+        self._write_id(w, node.node_id, f"DEF {node.type}")
+        if s.use_names:
+            self._name(w, node.name if node.name is not None else f"N{node.node_id - 1}")
+        self.written.add(node.node_id)
+        s.nodes[node.node_id] = node
+
     def _proto_instance(self, w: BitWriter, node: Node, ndt: str, depth: int):
         """A PROTO instance: the v1 escape, v2 code 1 (PROTO), the protoID, then its DEF and
         interface fields like a node's."""
-        s = self.s
         proto = node.proto
         if self.protos.get(proto.proto_id) is not proto:
             raise EncodeError(f"instance of PROTO {proto.name}, which is not declared before")
@@ -572,15 +577,7 @@ class BifsEncoder:
         w.write(0, ndt_table(ndt, 1)[0])
         w.write(1, ndt_table(ndt, 2)[0])
         w.write(proto.proto_id, self.config.proto_id_bits)
-        if node.node_id is not None:
-            w.write(1, 1)
-            self._write_id(w, node.node_id, f"DEF {node.type}")
-            if s.use_names:
-                self._name(w, node.name if node.name is not None else f"N{node.node_id - 1}")
-            self.written.add(node.node_id)
-            s.nodes[node.node_id] = node
-        else:
-            w.write(0, 1)
+        self._def(w, node)
         self._node_fields(w, node, proto_node_def(proto), depth)
 
     def _node_fields(self, w: BitWriter, node: Node, nd: NodeDef, depth: int):

@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import nodetables as nt  # noqa: E402
-from fbacodec.scene.bt import write_bt  # noqa: E402
+from fbacodec.scene.btdump import write_bt  # noqa: E402
 from fbacodec.bifs.codec import decode_stream, encode_stream  # noqa: E402
 from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
 from fbacodec.scene.model import Node  # noqa: E402

@@ -105,7 +105,7 @@ def make_inputs(tmp: Path, scale: float) -> list[tuple[str, str, Path]]:
     out.append((f"BT, {n:,} DEF names", "bt", write("defs.bt", "Group { children [\n" + "\n".join(
         f"DEF n{k} WorldInfo {{ }}" for k in range(n)) + "\n] }\n")))
     from fbacodec.models import synthetic_face
-    from fbacodec.scene.bt import write_bt
+    from fbacodec.scene.btdump import write_bt
     out.append(("BT, synthetic_face(10000)", "bt", write("face.bt", write_bt(synthetic_face(10000)))))
     from fbacodec.animation import Animation, FapTrack
     from fbacodec.formats import read_fap, write_frames_json

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from fbacodec.containers.stream import EncodedStream
-from fbacodec.scene.bt import write_bt  # noqa: E402
+from fbacodec.scene.btdump import write_bt  # noqa: E402
 from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
 from fbacodec.scene.files import read_bifs_stream  # noqa: E402
 from fbacodec.scene.model import AccessUnit, FieldReplace, NodeReplace  # noqa: E402

@@ -183,7 +183,7 @@ def test_cli_decode_pair_all_or_nothing(tmp_path):
 
 def test_cli_nhnt_with_a_directory_part_keeps_the_existing_index(tmp_path):
     from fbacodec.models import synthetic_body
-    from fbacodec.scene.bt import write_bt
+    from fbacodec.scene.btdump import write_bt
     bt = tmp_path / "body.bt"
     bt.write_text(write_bt(synthetic_body()))
     (tmp_path / "x.nhnt").write_bytes(b"user's index")

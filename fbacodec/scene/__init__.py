@@ -2,7 +2,7 @@
 
 * :mod:`.model`: the scene model (``Node``, the BIFS commands, ``AccessUnit``, ``BifsStream``,
   ``BifsConfig``) that the codec in :mod:`fbacodec.bifs` decodes into and encodes from;
-* :mod:`.bt`: BT text (MP4Box's scene text) and VRML97;
+* :mod:`.bt`: reading BT text (MP4Box's scene text) and VRML97; :mod:`.btdump`: writing it;
 * :mod:`.scenejson`: scene JSON (``"format": "fbacodec-scene"``, docs/scene-json.md);
 * :mod:`.compare`: semantic comparison of two scenes;
 * :mod:`.stats`: where the bits of a BIFS stream go;

@@ -28,7 +28,8 @@ import warnings
 from pathlib import Path
 from typing import NamedTuple
 
-from .bt import read_bt, write_bt
+from .bt import read_bt
+from .btdump import write_bt
 from ..bifs.codec import decode_stream, encode_stream
 from ..containers.bifsfile import read_bifs_file, write_bifs_file
 from ..containers.nhnt import nhnt_base, nhnt_bytes, parse_nhnt, read_nhnt_triple

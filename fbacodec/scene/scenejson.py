@@ -204,7 +204,7 @@ def config_to_json(cfg: BifsConfig) -> dict:
 
 def scene_to_json(stream: BifsStream, config: BifsConfig | None = None) -> dict:
     """The stream as a scene-JSON dict.  ``config`` overrides ``stream.config``."""
-    from .bt import _refuse_protos
+    from .btdump import _refuse_protos
     _refuse_protos(stream, "scene JSON")
     out = _Out()
     cfg = config if config is not None else stream.config

@@ -10,7 +10,8 @@ from hypothesis import given, settings, strategies as st
 from fbacodec.bifs.script import ScriptTextReader
 from fbacodec.bits import BitReader, BitWriter
 from fbacodec.errors import BitstreamError, EncodeError, ParseError
-from fbacodec.scene.bt import read_bt, write_bt
+from fbacodec.scene.bt import read_bt
+from fbacodec.scene.btdump import write_bt
 from fbacodec.scene.compare import diff
 
 from paths import SHARED

@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from fbacodec.scene import bt
+from fbacodec.scene import bt, btdump
 from fbacodec.limits import LimitError
-from fbacodec.scene.bt import format_float32, read_bt, write_bt
+from fbacodec.scene.bt import format_float32, read_bt
+from fbacodec.scene.btdump import write_bt
 from fbacodec.scene.compare import diff
 from fbacodec.scene.model import (AccessUnit, BifsConfig, BifsStream, FieldReplace,
                                  IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
@@ -372,7 +373,7 @@ def test_sfimage_text():
     p = _Parser("2 1 3 0xFF0000 0x00FF00", "img")
     img = p.sf_value("SFImage", "test")
     assert img == SFImage(2, 1, 3, bytes.fromhex("FF000000FF00"))
-    assert bt.sf_text("SFImage", img) == "2 1 3 0xFF0000 0x00FF00"
+    assert btdump.sf_text("SFImage", img) == "2 1 3 0xFF0000 0x00FF00"
     with pytest.raises(ParseError, match="pixel value 0x100 does not fit 1 components"):
         _Parser("1 1 1 0x100", "img").sf_value("SFImage", "t")
     with pytest.raises(ParseError, match="needs 1000000 pixels"):

@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import pytest
 
 from fbacodec.containers.stream import EncodedStream
-from fbacodec.scene.bt import write_bt
+from fbacodec.scene.btdump import write_bt
 from fbacodec.bifs.codec import encode_stream
 from fbacodec.scene.compare import diff
 from fbacodec.containers.bifsfile import read_bifs_file, write_bifs_file

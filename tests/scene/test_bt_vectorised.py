@@ -13,7 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fbacodec.errors import FbaCodecError
-from fbacodec.scene.bt import format_float32, format_float32_array, read_bt
+from fbacodec.float32 import format_float32, format_float32_array
+from fbacodec.scene.bt import read_bt
 from fbacodec.scene.model import Node
 
 

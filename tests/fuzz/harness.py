@@ -221,9 +221,11 @@ ENTRY_POINTS: dict[str, EntryPoint] = {e.name: e for e in (
                modules=("fbacodec.scene.scenejson", "fbacodec.limits")),
     # the .fap/.bap seeds kept here: the first frames of testvectors/fba/face.fba and body.fba,
     # decoded and written as files (tests/fuzz/corpus/)
-    EntryPoint("fap", _fap, lambda: _glob(CORPUS / "fap", "*.fap"), _realdata("fap"), text=True, max_len=8192,
+    EntryPoint("fap", _fap, lambda: _glob(CORPUS / "fap", "*.fap"), _realdata("fap"), text=True,
+               max_len=8192,
                modules=("fbacodec.formats.fapfile", "fbacodec.formats._asciiframes")),
-    EntryPoint("bap", _bap, lambda: _glob(CORPUS / "bap", "*.bap"), _realdata("bap"), text=True, max_len=16384,
+    EntryPoint("bap", _bap, lambda: _glob(CORPUS / "bap", "*.bap"), _realdata("bap"), text=True,
+               max_len=16384,
                modules=("fbacodec.formats.bapfile", "fbacodec.formats._asciiframes")),
     EntryPoint("frames_json", _frames_json,
                lambda: _glob(TESTVECTORS / "fba", "*.source.json", "*.decoded.json"),

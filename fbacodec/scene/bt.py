@@ -574,11 +574,14 @@ class _Parser:
         that names a node DEF'd further on (GPAC's "non-linear parsing") is read again at the
         end of the text."""
         start = self.mark()
+        defined, scope = dict(self.defined), set(self.scope)
         try:
             return self._command_buffer_now(what)
         except ParseError as e:
             if "is not defined in this text" not in str(e) and "undefined" not in str(e):
                 raise
+        # the names DEF'd by the part read are DEF'd again when it is read again
+        self.defined, self.scope = defined, scope
         self.rewind(start)
         self.skip_balanced()
         cmds: list = []
@@ -806,6 +809,10 @@ class _Parser:
                 node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+            # known from its DEF on, as in GPAC's loader: a USE inside its own fields makes a
+            # cycle, which BIFS allows (suite: bifs-misc-cyclic-graph, bifs-keynavigator)
+            self.defined[name] = node
+            self.scope.add(name)
         self.nodes += 1
         if self.nodes > self.limits.max_nodes:
             raise self.limit("max_nodes", self.nodes, "nodes", t)
@@ -844,9 +851,6 @@ class _Parser:
                 raise self.error(f"field {fd.name} of {t.text} given twice", ft)
             node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
         self.depth -= 1
-        if name_tok is not None:
-            self.defined[name_tok.text] = node
-            self.scope.add(name_tok.text)
         return node
 
     # references
@@ -1344,8 +1348,13 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
+            # the new scene's PROTO list comes between BY and its root (MP4Box's dumps:
+            # bifs-all_dec.bt); its PROTO IDs count from 1 again
+            protos, self.next_proto_id = [], 0
+            while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
+                protos.append(self.proto_declaration())
             root = self.sf_node("SFTopNode", "REPLACE SCENE")
-            cmds.append(SceneReplace(root, []))
+            cmds.append(SceneReplace(root, [], False, protos))
             return
         if self.is_word("ROUTE"):
             self.next()

@@ -18,7 +18,8 @@ import numpy as np
 from ..errors import EncodeError, FormatWarning
 from ..float32 import format_float32, format_float32_array
 from ..bifs import nodetables as nt
-from .model import (BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
+from ..bifs.coding import node_def_of, proto_node_def
+from .model import (IS, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer, Proto,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
@@ -32,8 +33,15 @@ __all__ = ["write_bt", "sf_text", "mf_text", "config_iod"]
 
 # --- writer ----------------------------------------------------------------------------------
 
+class _RenameProto(Exception):
+    """An instance whose PROTO name would resolve, on reading, to another PROTO (a later
+    declaration of the same name): write_bt starts again with that PROTO renamed."""
+    def __init__(self, proto: Proto):
+        self.proto = proto
+
+
 class _Writer:
-    def __init__(self, id_names: dict[int, str]):
+    def __init__(self, id_names: dict[int, str], renames: dict[int, str] | None = None):
         self.lines: list[str] = []
         self.id_names = dict(id_names)      # node ID -> name to print (current)
         self.written: set[int] = set()      # id() of nodes already written since SceneReplace
@@ -41,9 +49,90 @@ class _Writer:
         self.route_names: dict[int, str] = {}
         self.name_ids: dict[str, int] = {}        # node names written -> their ID
         self.route_name_ids: dict[str, int] = {}
-        self.types: dict[int, str] = {}           # node ID -> type (commands in buffers)
+        self.types: dict[int, Node] = {}          # node ID -> node (commands in buffers)
         self.route_def_order: list[tuple[str, int]] = []
-        self.collect = lambda node, seen: None
+        # PROTO names as the BT reader binds them: one flat table, an EXTERNPROTO's name bound
+        # at its declaration, a PROTO's after its body (so a body still sees an earlier PROTO
+        # of the same name: GPAC's dumps call several PROTOs "Proto0")
+        self.visible: dict[str, Proto] = {}
+        self.renames = renames if renames is not None else {}   # id(proto) -> name written
+
+    def collect(self, node: Node | None, seen: set) -> None:
+        """Record the types of the DEF'd nodes under ``node`` (typed command values)."""
+        if node is None or id(node) in seen:
+            return
+        seen.add(id(node))
+        if node.node_id is not None:
+            self.types[node.node_id] = node
+        for v in node.fields.values():
+            if isinstance(v, Node):
+                self.collect(v, seen)
+            elif isinstance(v, list):
+                for x in v:
+                    if isinstance(x, Node):
+                        self.collect(x, seen)
+
+    def def_of(self, node_id: int) -> nt.NodeDef:
+        node = self.types.get(node_id)
+        if node is None:
+            raise EncodeError(f"command on node ID {node_id}, which the scene never defines")
+        return node_def_of(node)
+
+    # -- PROTOs (bifs.md §2.6) ----------------------------------------------------------------
+    def proto_name(self, p: Proto) -> str:
+        name = self.renames.get(id(p), p.name)
+        if not _NAME.match(name) or name in _RESERVED or nt.is_known_node(name):
+            # not a name BT can declare (the reader refuses a node type's name)
+            base = name if _NAME.match(name) and name not in _RESERVED else "Proto"
+            k = 1
+            while f"{base}_{k}" in self.visible or nt.is_known_node(f"{base}_{k}"):
+                k += 1
+            name = self.renames[id(p)] = f"{base}_{k}"
+        return name
+
+    def proto_text(self, p: Proto, indent: int) -> None:
+        """``PROTO name [ interface ] { PROTOs, nodes, ROUTEs }`` or ``EXTERNPROTO name
+        [ interface ] urls``, laid out as MP4Box dumps them.  The body has its own DEF names and
+        IDs (the reader numbers them from 1 in text order)."""
+        pad = " " * indent
+        name = self.proto_name(p)
+        extern = p.extern_urls is not None
+        self.lines.append(f"{pad}{'EXTERNPROTO' if extern else 'PROTO'} {name} [")
+        nd = proto_node_def(p)
+        for pf in p.fields:
+            head = f"{pf.event} {pf.type} {pf.name}"
+            if pf.event in ("eventIn", "eventOut"):
+                self.lines.append(f"{pad} {head}")
+            elif pf.type == "MFNode" and not pf.default:
+                self.lines.extend((f"{pad} {head} [", f"{pad} ]"))     # as MP4Box writes it
+            else:
+                self.field_text(nd.field(pf.name), pf.default, indent + 1, f"{head} ")
+        if extern:
+            self.visible[name] = p
+            self.lines.extend((f"{pad}] {_extern_urls_text(p.extern_urls)}", ""))
+            return
+        self.lines.append(f"{pad}] {{")
+        saved = (self.id_names, self.written, self.def_order, self.route_names, self.name_ids,
+                 self.route_name_ids, self.types, self.route_def_order)
+        self.id_names, self.written, self.def_order, self.route_names = {}, set(), [], {}
+        self.name_ids, self.route_name_ids, self.types, self.route_def_order = {}, {}, {}, []
+        try:
+            for q in p.protos:
+                self.proto_text(q, indent + 1)
+            seen: set = set()
+            for n in p.body:
+                self.collect(n, seen)
+            for n in p.body:
+                self.node_text(n, indent + 1, "")
+            for r in p.routes:
+                self.lines.append(self.route_text(r, indent + 1))
+            _check_text_order(name, "node", self.def_order)
+            _check_text_order(name, "route", self.route_def_order)
+        finally:
+            (self.id_names, self.written, self.def_order, self.route_names, self.name_ids,
+             self.route_name_ids, self.types, self.route_def_order) = saved
+        self.lines.append(f"{pad}}}")
+        self.visible[name] = p
 
     def route_name(self, route_id: int) -> str:
         return self.route_names.get(route_id) or f"R{route_id - 1}"
@@ -82,6 +171,10 @@ class _Writer:
             self.lines.append(f"{pad}{prefix}USE {self.name_of(node.node_id)}")
             return
         head = node.type
+        if node.proto is not None:
+            head = self.proto_name(node.proto)
+            if self.visible.get(head) is not node.proto:
+                raise _RenameProto(node.proto)
         if node.node_id is not None:
             own = self.usable(node.name, node.node_id)
             name = own or self.id_names.get(node.node_id) or auto_name(node.node_id)
@@ -89,8 +182,8 @@ class _Writer:
                 self.id_names[node.node_id] = own
             self.written.add(id(node))
             self.def_order.append((name, node.node_id))
-            head = f"DEF {name} {node.type}"
-        if not nt.is_known_node(node.type):
+            head = f"DEF {name} {head}"
+        if node.proto is None and not nt.is_known_node(node.type):
             raise EncodeError(f"unknown node type {node.type!r}")
         nd = _node_def(node)
         if not node.fields and not node.script_fields:
@@ -102,12 +195,15 @@ class _Writer:
             # a Script's own fields first, as GPAC writes them; a field carries its value
             fd = nd.field(pf.name)
             declared.add(pf.name)
-            if pf.event != "field":
+            value = node.fields.get(pf.name, fd.default)
+            if isinstance(value, IS):
+                self.lines.append(f"{pad} {pf.event} {pf.type} {pf.name} IS {value.field}")
+            elif pf.event != "field":
                 self.lines.append(f"{pad} {pf.event} {pf.type} {pf.name}")
             else:
-                value = node.fields.get(pf.name, fd.default)
                 self.field_text(fd, value, indent + 1, f"field {pf.type} {pf.name} ")
-        for fname, value in node.fields.items():
+        items = node.fields.items() if node.script_fields else _dump_order(nd, node.fields)
+        for fname, value in items:
             if fname in declared:
                 continue
             if not nd.has_field(fname):
@@ -117,7 +213,9 @@ class _Writer:
 
     def field_text(self, fd: nt.FieldDef, value: Any, indent: int, prefix: str) -> None:
         pad = " " * indent
-        if fd.type == "SFNode":
+        if isinstance(value, IS):
+            self.lines.append(f"{pad}{prefix}IS {value.field}")
+        elif fd.type == "SFNode":
             self.node_text(value, indent, prefix)
         elif fd.type == "MFNode":
             if not value:
@@ -130,7 +228,7 @@ class _Writer:
         elif fd.type == "SFCommandBuffer":
             self.lines.append(f"{pad}{prefix}{{")
             for c in value or []:
-                _command_text(self, c, self.types, self.collect, self.lines)
+                _command_text(self, c, self.lines)
             self.lines.append(f"{pad}}}")
         elif fd.is_mf:
             self.lines.append(f"{pad}{prefix}{mf_text(fd.sftype, value)}")
@@ -150,13 +248,10 @@ class _Writer:
                 f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
 
     def value_for(self, node_id: int, fname: str, value: Any, indent: int, prefix: str,
-                  types: dict[int, str], indexed: bool = False) -> None:
-        ntype = types.get(node_id)
-        if ntype is None:
-            raise EncodeError(f"command on node ID {node_id}, which the scene never defines")
-        nd = nt.node_def(ntype)
+                  indexed: bool = False) -> None:
+        nd = self.def_of(node_id)
         if not nd.has_field(fname):
-            raise EncodeError(f"node {ntype} has no field {fname!r}")
+            raise EncodeError(f"node {self.types[node_id].type} has no field {fname!r}")
         fd = nd.field(fname)
         if indexed:
             fd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
@@ -250,6 +345,8 @@ def config_iod(config: BifsConfig, iod: dict | None = None) -> dict:
         dsi["use3DMeshCoding"] = config.use_3d_mesh_coding
         dsi["usePredictiveMFField"] = config.use_predictive_mf_field
     dsi["nodeIDbits"] = config.node_id_bits
+    if config.version == 2:
+        dsi["protoIDbits"] = config.proto_id_bits
     if config.route_id_bits:
         dsi["routeIDbits"] = config.route_id_bits
     dsi["isCommandStream"] = config.is_command_stream
@@ -280,14 +377,45 @@ def config_iod(config: BifsConfig, iod: dict | None = None) -> dict:
     return iod
 
 
-def _refuse_protos(stream: BifsStream, what: str) -> None:
-    """Writing PROTO declarations and instances is not done yet: say so rather than drop
-    them."""
-    for au in stream.access_units:
-        for c in au.commands:
-            if getattr(c, "protos", None):
-                raise EncodeError(f"writing PROTOs ({c.protos[0].name}, ...) as {what} is not "
-                                  f"supported yet")
+_NODE_VALUED = frozenset(("SFNode", "MFNode", "SFCommandBuffer", "MFAttrRef"))
+
+
+def _dump_order(nd: nt.NodeDef, fields: dict) -> list:
+    """A node's fields in MP4Box's dump order (docs/bifs-nodes.md, "BT dump order"): in field
+    table order, first the plain values and the IS bindings (whatever their type), then the
+    fields holding nodes or commands."""
+    order = {f.name: k for k, f in enumerate(nd.fields)}
+
+    def key(kv):
+        name, v = kv
+        late = (not isinstance(v, IS) and nd.has_field(name)
+                and nd.field(name).type in _NODE_VALUED)
+        return late, order.get(name, len(order))
+    return sorted(fields.items(), key=key)
+
+
+def _extern_urls_text(urls: list) -> str:
+    """An EXTERNPROTO's URLs as MP4Box writes one: ``"od:20"`` for an object descriptor,
+    ``""urn:...""`` (the URL between two empty strings) for a plain word; a list otherwise."""
+    if len(urls) == 1:
+        u = urls[0]
+        if isinstance(u, ODUrl):
+            return f'"od:{u.od_id}"'
+        if _NAME.match(u) and u not in _RESERVED and u[:3].lower() != "od:":
+            return f'""{u}""'
+    return mf_text("SFURL", urls)
+
+
+def _check_text_order(proto: str, what: str, order: list[tuple[str, int]]) -> None:
+    """A PROTO body's DEF'd nodes (routes) take IDs 1, 2, ... in text order when read back:
+    IDs that are not in that order cannot be written."""
+    seen: dict[str, int] = {}
+    for n, i in order:
+        if n not in seen:
+            seen[n] = len(seen) + 1
+            if seen[n] != i:
+                raise EncodeError(f"PROTO {proto}: its body's {what} IDs are not in text order "
+                                  f"({n} has ID {i}, BT would read {seen[n]})")
 
 
 def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | None = None,
@@ -306,42 +434,43 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         iod = iod if iod is not None else doc_or_stream.iod
     else:
         stream = doc_or_stream
-    _refuse_protos(stream, "BT")
+    renames: dict[int, str] = {}
+    while True:
+        try:
+            return _write_bt(stream, config, names, iod, renames)
+        except _RenameProto as e:
+            # the instance's PROTO is shadowed by a later one of the same name: give it its own
+            k = 1
+            while f"{e.proto.name}_{k}" in renames.values():
+                k += 1
+            if id(e.proto) in renames:
+                raise EncodeError(f"PROTO {e.proto.name}: an instance that BT cannot name "
+                                  f"(used before its declaration?)") from None
+            renames[id(e.proto)] = f"{e.proto.name}_{k}"
+
+
+def _write_bt(stream: BifsStream, config: BifsConfig | None, names: dict[str, int] | None,
+              iod: dict | None, renames: dict[int, str]) -> str:
     id_names: dict[int, str] = {}
     for n, i in (names or {}).items():
         m = _AUTO_NODE.match(n)
         if not (m and int(m.group(1)) + 1 == i):
             id_names.setdefault(i, n)
-    w = _Writer({})
+    w = _Writer({}, renames)
     for i, n in id_names.items():
         if w.usable(n, i):
             w.id_names[i] = n
     body: list[str] = []
-    types: dict[int, str] = {}
-
-    def collect(node: Node | None, seen: set) -> None:
-        if node is None or id(node) in seen:
-            return
-        seen.add(id(node))
-        if node.node_id is not None:
-            types[node.node_id] = node.type
-        for v in node.fields.values():
-            if isinstance(v, Node):
-                collect(v, seen)
-            elif isinstance(v, list):
-                for x in v:
-                    if isinstance(x, Node):
-                        collect(x, seen)
-
-    w.types, w.collect = types, collect          # for command buffers inside nodes
     aus = stream.access_units
     start = 0
     if (aus and aus[0].time == 0 and aus[0].is_rap and len(aus[0].commands) == 1
             and isinstance(aus[0].commands[0], SceneReplace)
             and aus[0].commands[0].root is not None):
         sr = aus[0].commands[0]
-        collect(sr.root, set())
+        w.collect(sr.root, set())
         w.lines = body
+        for p in sr.protos:
+            w.proto_text(p, 0)
         w.node_text(sr.root, 0, "")
         for r in sr.routes:
             body.append(w.route_text(r, 0))
@@ -351,7 +480,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
             body.append("")
         body.append(f"{'RAP ' if au.is_rap else ''}AT {au.time} {{")
         for c in au.commands:
-            _command_text(w, c, types, collect, body)
+            _command_text(w, c, body)
         body.append("}")
     out: list[str] = []
     if config is not None:
@@ -391,14 +520,22 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
     return "\n".join(out) + "\n"
 
 
-def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]) -> None:
+def _command_text(w: _Writer, c, body: list[str]) -> None:
     lines_before = w.lines
     w.lines = body
+    collect = w.collect
     try:
         if isinstance(c, SceneReplace):
             w.written = set()
             collect(c.root, set())
-            w.node_text(c.root, 1, "REPLACE SCENE BY ")
+            if c.protos:
+                # the new scene's PROTO list, between BY and its root (as MP4Box dumps it)
+                body.append(" REPLACE SCENE BY")
+                for p in c.protos:
+                    w.proto_text(p, 2)
+                w.node_text(c.root, 1, "")
+            else:
+                w.node_text(c.root, 1, "REPLACE SCENE BY ")
             for r in c.routes:
                 body.append(w.route_text(r, 1))
         elif isinstance(c, NodeInsert):
@@ -417,19 +554,17 @@ def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]
             w.node_text(c.new, 1, f"REPLACE {w.name_of(c.node)} BY ")
         elif isinstance(c, FieldReplace):
             _collect_value(c.value, collect)
-            w.value_for(c.node, c.field, c.value, 1, f"REPLACE {w.name_of(c.node)}.{c.field} BY ",
-                        types)
+            w.value_for(c.node, c.field, c.value, 1, f"REPLACE {w.name_of(c.node)}.{c.field} BY ")
         elif isinstance(c, IndexedValueInsert):
             _collect_value(c.value, collect)
             tgt = f"{w.name_of(c.node)}.{c.field}"
             # "APPEND TO X.children" is a NodeInsert: an indexed insert appends without TO
             pre = f"APPEND {tgt} " if c.position == -1 else f"INSERT {tgt}[{c.position}] "
-            w.value_for(c.node, c.field, c.value, 1, pre, types, indexed=True)
+            w.value_for(c.node, c.field, c.value, 1, pre, indexed=True)
         elif isinstance(c, IndexedValueReplace):
             _collect_value(c.value, collect)
             w.value_for(c.node, c.field, c.value, 1,
-                        f"REPLACE {w.name_of(c.node)}.{c.field}[{c.position}] BY ", types,
-                        indexed=True)
+                        f"REPLACE {w.name_of(c.node)}.{c.field}[{c.position}] BY ", indexed=True)
         elif isinstance(c, IndexedValueDelete):
             body.append(f" DELETE {w.name_of(c.node)}.{c.field}[{c.position}]")
         elif isinstance(c, RouteInsert):
@@ -440,22 +575,19 @@ def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]
             body.append(f" REPLACE ROUTE {w.route_name(c.route_id)} BY {w.name_of(c.out_node)}."
                         f"{c.out_field} TO {w.name_of(c.in_node)}.{c.in_field}")
         elif isinstance(c, MultipleReplace):
-            ntype = types.get(c.node)
-            if ntype is None:
-                raise EncodeError(f"command on node ID {c.node}, which the scene never defines")
+            nd = w.def_of(c.node)
             body.append(f" MULTIPLEREPLACE {w.name_of(c.node)} {{")
-            nd = nt.node_def(ntype)
             for f, v in c.values.items():
                 _collect_value(v, collect)
                 if not nd.has_field(f):
-                    raise EncodeError(f"node {ntype} has no field {f!r}")
+                    raise EncodeError(f"node {w.types[c.node].type} has no field {f!r}")
                 w.field_text(nd.field(f), v, 2, f"{f} ")
             body.append(" }")
         elif isinstance(c, MultipleIndexedReplace):
             body.append(f" MULTIPLEINDREPLACE {w.name_of(c.node)}.{c.field} [")
             for pos, v in c.values.items():
                 _collect_value(v, collect)
-                w.value_for(c.node, c.field, v, 2, f"[{pos}] ", types, indexed=True)
+                w.value_for(c.node, c.field, v, 2, f"[{pos}] ", indexed=True)
             body.append(" ]")
         elif isinstance(c, GlobalQuantizer):
             collect(c.node, set())

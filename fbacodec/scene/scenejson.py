@@ -27,8 +27,8 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, ProtoField)
-from ..bifs.coding import node_def_of
+                    SceneReplace, SFImage, ProtoField, IS, Proto)
+from ..bifs.coding import node_def_of, proto_node_def
 from ..bifs.script import SCRIPT_EVENTS, empty_default_text
 
 __all__ = ["FORMAT", "VERSION", "scene_to_json", "scene_from_json", "load_scene_json", "diff",
@@ -62,28 +62,38 @@ def _f32(v: float) -> float:
 class _Out:
     def __init__(self):
         self.written: set[int] = set()     # id() of DEF'd nodes already written (-> USE)
-        self.types: dict[int, str] = {}    # node ID -> node type, for typed command values
+        self.types: dict[int, Node] = {}   # node ID -> node, for typed command values
+        # SFCommandBuffer values are written after the rest of their AU (PROTO body), as the
+        # decoder decodes them and the reader reads them: (JSON list to fill, commands)
+        self.buffers: list[tuple[list, list]] = []
+
+    def flush_buffers(self) -> None:
+        while self.buffers:
+            out, cmds = self.buffers.pop(0)
+            out.extend(self.command(c) for c in cmds or [])
 
     def node(self, n: Node | None) -> Any:
         if n is None:
             return None
         if n.node_id is not None and id(n) in self.written:
             return {"USE": n.name if n.name else n.node_id}
-        if not nt.is_known_node(n.type):
+        if n.proto is None and not nt.is_known_node(n.type):
             raise EncodeError(f"unknown node type {n.type!r}")
         out: dict[str, Any] = {"node": n.type}
+        if n.proto is not None:
+            # an instance names its PROTO by ID, as the bitstream does (docs/scene-json.md)
+            out["proto"] = n.proto.proto_id
         if n.node_id is not None:
             out["id"] = n.node_id
             if n.name:
                 out["DEF"] = n.name
             self.written.add(id(n))
-            self.types[n.node_id] = n.type
-        nd = nt.node_def(n.type)
+            self.types[n.node_id] = n
+        nd = node_def_of(n)
         if n.script_fields:
             # a Script's own field declarations, in order (their values are in "fields")
             out["script_fields"] = [{"event": f.event, "type": f.type, "name": f.name}
                                     for f in n.script_fields]
-            nd = node_def_of(n)
         fields = {}
         for k, v in n.fields.items():
             if not nd.has_field(k):
@@ -93,6 +103,8 @@ class _Out:
         return out
 
     def value(self, ftype: str, v: Any) -> Any:
+        if isinstance(v, IS):
+            return {"IS": v.field}
         if ftype.startswith("MF"):
             sft = nt.sf_type(ftype)
             if sft in nt.NCOMP and sft != "SFTime" and len(v):
@@ -119,17 +131,46 @@ class _Out:
         if ftype == "SFImage":
             return {"width": v.width, "height": v.height, "components": v.components,
                     "pixels": v.pixels.hex()}
+        if ftype == "SFCommandBuffer":
+            out: list = []
+            self.buffers.append((out, v))
+            return out
         raise EncodeError(f"cannot write a {ftype} value")
 
     def field_value(self, node_id: int, fname: str, v: Any, indexed: bool = False) -> Any:
         t = self.types.get(node_id)
         if t is None:
             raise EncodeError(f"command on node ID {node_id}, which the stream never defines")
-        nd = nt.node_def(t)
+        nd = node_def_of(t)
         if not nd.has_field(fname):
-            raise EncodeError(f"node {t} has no field {fname!r}")
+            raise EncodeError(f"node {t.type} has no field {fname!r}")
         ftype = nd.field(fname).type
         return self.value(nt.sf_type(ftype) if indexed else ftype, v)
+
+    def proto(self, p: Proto) -> dict:
+        """A PROTO / EXTERNPROTO declaration; its body has its own DEF IDs (and USEs)."""
+        out: dict[str, Any] = {"proto": p.name, "id": p.proto_id}
+        nd = proto_node_def(p)
+        fields = []
+        for pf in p.fields:
+            f: dict[str, Any] = {"event": pf.event, "type": pf.type, "name": pf.name}
+            if pf.event in ("field", "exposedField"):
+                f["default"] = self.value(nd.field(pf.name).type, pf.default)
+            fields.append(f)
+        out["fields"] = fields
+        if p.extern_urls is not None:
+            out["extern"] = self.value("MFURL", p.extern_urls)
+            return out
+        saved = self.written, self.types, self.buffers
+        self.written, self.types, self.buffers = set(), {}, []
+        try:
+            out["protos"] = [self.proto(q) for q in p.protos]
+            out["body"] = [self.node(n) for n in p.body]
+            out["routes"] = [self.route(r) for r in p.routes]
+            self.flush_buffers()
+        finally:
+            self.written, self.types, self.buffers = saved
+        return out
 
     def route(self, r: Route) -> dict:
         out: dict[str, Any] = {}
@@ -146,6 +187,8 @@ class _Out:
         o: dict[str, Any] = {"command": name}
         if isinstance(c, SceneReplace):
             self.written = set()
+            if c.protos:
+                o["protos"] = [self.proto(p) for p in c.protos]
             o["root"] = self.node(c.root)
             o["routes"] = [self.route(r) for r in c.routes]
             o["use_names"] = bool(c.use_names)
@@ -204,18 +247,19 @@ def config_to_json(cfg: BifsConfig) -> dict:
 
 def scene_to_json(stream: BifsStream, config: BifsConfig | None = None) -> dict:
     """The stream as a scene-JSON dict.  ``config`` overrides ``stream.config``."""
-    from .btdump import _refuse_protos
-    _refuse_protos(stream, "scene JSON")
     out = _Out()
     cfg = config if config is not None else stream.config
+
+    def au_json(au: AccessUnit) -> dict:
+        cmds = [out.command(c) for c in au.commands]
+        out.flush_buffers()
+        return {"time": au.time, "is_rap": bool(au.is_rap), "commands": cmds}
     return {
         "format": FORMAT,
         "version": VERSION,
         "config": config_to_json(cfg) if cfg is not None else None,
         "timescale": stream.timescale,
-        "access_units": [{"time": au.time, "is_rap": bool(au.is_rap),
-                          "commands": [out.command(c) for c in au.commands]}
-                         for au in stream.access_units],
+        "access_units": [au_json(au) for au in stream.access_units],
     }
 
 
@@ -225,7 +269,14 @@ class _In:
     def __init__(self, limits: Limits | None = None):
         self.by_name: dict[str, Node] = {}
         self.by_id: dict[int, Node] = {}
-        self.types: dict[int, str] = {}
+        self.types: dict[int, Node] = {}
+        # PROTOs in scope by ID, as the decoder resolves an instance's protoID: a PROTO is known
+        # from its declaration on (in its own body too); a body sees the outer PROTOs and its own
+        self.protos: dict[int, Proto] = {}
+        self.proto_stack: list[Proto] = []
+        # SFCommandBuffer values, read after their AU (PROTO body) so that their commands can
+        # name nodes DEF'd further on: (model list to fill, JSON commands, path)
+        self.buffers: list[tuple[list, list, str]] = []
         self.depth = 0
         self.limits = resolve(limits)
         self.nodes = 0
@@ -306,7 +357,7 @@ class _In:
                                               f"{_jtype(ref)}")
             if n is None:
                 raise self.err(f"{path}.USE", f"USE of undefined node {ref!r}")
-            if not _in_ndt(n.type, ndt):
+            if n.proto is None and not _in_ndt(n.type, ndt):
                 raise self.err(f"{path}.USE", f"node {n.type} is not valid here (expects {ndt})")
             return n
         self.nodes += 1
@@ -315,15 +366,24 @@ class _In:
         self.depth += 1
         if self.depth > self.limits.max_depth:
             raise self.limit(path, "max_depth", self.depth, "nodes nested deeper than max_depth")
-        unknown = set(d) - {"node", "id", "DEF", "fields", "script_fields"}
+        unknown = set(d) - {"node", "id", "DEF", "fields", "script_fields", "proto"}
         if unknown:
             raise self.err(path, f"unknown key(s) {sorted(unknown)} in a node")
         t = self.get(d, "node", path, str, "the node type")
-        if not nt.is_known_node(t):
+        if "proto" in d:
+            pid = self.int_(d["proto"], f"{path}.proto", "PROTO ID", 1, (1 << 31) - 1)
+            proto = self.protos.get(pid)
+            if proto is None:
+                raise self.err(f"{path}.proto", f"instance of undeclared PROTO ID {pid}")
+            if proto.name != t:
+                raise self.err(f"{path}.node", f"PROTO ID {pid} is {proto.name!r}, not {t!r}")
+            n = Node(t, proto=proto)
+        elif not nt.is_known_node(t):
             raise self.err(f"{path}.node", f"unknown node type {t!r}")
-        if not _in_ndt(t, ndt):
+        elif not _in_ndt(t, ndt):
             raise self.err(f"{path}.node", f"node {t} is not valid here (expects {ndt})")
-        n = Node(t)
+        else:
+            n = Node(t)
         if "id" in d:
             n.node_id = self.int_(d["id"], f"{path}.id", "node ID", 1, (1 << 31) - 1)
         if "DEF" in d:
@@ -331,7 +391,14 @@ class _In:
             if n.node_id is None:
                 raise self.err(path, "a DEF name needs an \"id\"")
             self.def_name(n.name, f"{path}.DEF")
-        nd = nt.node_def(t)
+        if n.node_id is not None:
+            # known from its DEF on: a USE inside its own fields is a cycle, which BIFS allows
+            # (the decoder knows the ID once it has read it; suite: bifs-misc-cyclic-graph)
+            self.by_id[n.node_id] = n
+            self.types[n.node_id] = n
+            if n.name:
+                self.by_name[n.name] = n
+        nd = node_def_of(n)
         if "script_fields" in d:
             nd = self.script_fields(n, d["script_fields"], f"{path}.script_fields")
         fields = self.get(d, "fields", path, dict, "the node's fields", {})
@@ -342,11 +409,6 @@ class _In:
             fd = nd.field(k)
             n.fields[k] = self.value(fd.type, fv, fp, fd.ndt)
         self.depth -= 1
-        if n.node_id is not None:
-            self.by_id[n.node_id] = n
-            self.types[n.node_id] = t
-            if n.name:
-                self.by_name[n.name] = n
         return n
 
     def script_fields(self, n: Node, decls: Any, path: str):
@@ -372,7 +434,90 @@ class _In:
                 ft, empty_default_text(ft))))
         return node_def_of(n)
 
+    def is_binding(self, ftype: str, v: dict, path: str) -> IS:
+        """``{"IS": name}``: a PROTO body's field bound to the PROTO's interface field."""
+        if set(v) != {"IS"} or not isinstance(v["IS"], str):
+            raise self.err(path, 'an IS binding is {"IS": <interface field name>}')
+        if not self.proto_stack:
+            raise self.err(path, "IS outside a PROTO body")
+        proto = self.proto_stack[-1]
+        try:
+            pf = proto.field(v["IS"])
+        except KeyError:
+            raise self.err(f"{path}.IS", f"PROTO {proto.name} has no interface field "
+                                         f"{v['IS']!r}") from None
+        if pf.type != ftype and not {pf.type, ftype} <= {"MFString", "MFURL"}:
+            raise self.err(f"{path}.IS", f"a {ftype} field bound to {pf.name} ({pf.type}): "
+                                         f"the types differ")
+        return IS(pf.name)
+
+    def proto(self, v: Any, path: str) -> Proto:
+        """A PROTO / EXTERNPROTO declaration (docs/scene-json.md, "PROTOs")."""
+        d = self.obj(v, path, "a PROTO declaration")
+        extern = "extern" in d
+        allowed = {"proto", "id", "fields"} | ({"extern"} if extern else
+                                               {"protos", "body", "routes"})
+        unknown = set(d) - allowed
+        if unknown:
+            raise self.err(path, f"unknown key(s) {sorted(unknown)} in a"
+                                 f"{'n EXTERNPROTO' if extern else ' PROTO'}")
+        name = self.get(d, "proto", path, str, "the PROTO name")
+        if not name or nt.is_known_node(name):
+            raise self.err(f"{path}.proto", f"PROTO name {name!r} is empty or a node type")
+        pid = self.int_(self.get(d, "id", path, int, "the PROTO ID"), f"{path}.id", "PROTO ID",
+                        1, (1 << 31) - 1)
+        p = Proto(pid, self.string(name, f"{path}.proto"))
+        for i, f in enumerate(self.get(d, "fields", path, list, "the interface fields", [])):
+            fp = f"{path}.fields[{i}]"
+            fo = self.obj(f, fp, "an interface field")
+            ev = self.get(fo, "event", fp, str, "event type")
+            if ev not in ("field", "exposedField", "eventIn", "eventOut"):
+                raise self.err(f"{fp}.event", f"expected field, exposedField, eventIn or "
+                                              f"eventOut, found {ev!r}")
+            valued = ev in ("field", "exposedField")
+            unknown = set(fo) - {"event", "type", "name"} - ({"default"} if valued else set())
+            if unknown:
+                raise self.err(fp, f"unknown key(s) {sorted(unknown)} in an interface field")
+            ft = self.get(fo, "type", fp, str, "field type")
+            if ft not in nt.FIELD_TYPE_CODES or ft in ("SFScript", "MFScript"):
+                raise self.err(f"{fp}.type", f"unknown field type {ft!r}")
+            fn = self.get(fo, "name", fp, str, "field name")
+            if not fn or any(x.name == fn for x in p.fields):
+                raise self.err(f"{fp}.name", f"bad or repeated interface field name {fn!r}")
+            pf = ProtoField(self.string(fn, f"{fp}.name"), ft, ev)
+            p.fields.append(pf)
+            if valued:
+                fd = proto_node_def(p).field(fn)
+                pf.default = (self.value(ft, fo["default"], f"{fp}.default", fd.ndt)
+                              if "default" in fo else
+                              nt.parse_default(ft, empty_default_text(ft)))
+        # known from here on, in its own body too (the decoder's rule)
+        self.protos[pid] = p
+        if extern:
+            p.extern_urls = self.value("MFURL", d["extern"], f"{path}.extern")
+            return p
+        saved = self.by_name, self.by_id, self.types, self.protos, self.buffers
+        self.by_name, self.by_id, self.types, self.protos = {}, {}, {}, dict(self.protos)
+        self.buffers = []
+        self.proto_stack.append(p)
+        try:
+            for i, q in enumerate(self.get(d, "protos", path, list, "nested PROTOs", [])):
+                p.protos.append(self.proto(q, f"{path}.protos[{i}]"))
+            for i, n in enumerate(self.get(d, "body", path, list, "the body's nodes", [])):
+                if n is None:
+                    raise self.err(f"{path}.body[{i}]", "null is not a PROTO body node")
+                p.body.append(self.node(n, f"{path}.body[{i}]", "SFWorldNode"))
+            p.routes = [self.route(r, f"{path}.routes[{i}]")
+                        for i, r in enumerate(self.get(d, "routes", path, list, "routes", []))]
+            self.read_buffers()
+        finally:
+            self.proto_stack.pop()
+            self.by_name, self.by_id, self.types, self.protos, self.buffers = saved
+        return p
+
     def value(self, ftype: str, v: Any, path: str, ndt: str | None = None) -> Any:
+        if isinstance(v, dict) and "IS" in v:
+            return self.is_binding(ftype, v, path)
         if ftype.startswith("MF"):
             if not isinstance(v, list):
                 raise self.err(path, f"expected an array ({ftype}), found {_jtype(v)}")
@@ -439,7 +584,18 @@ class _In:
                                                  f"{w * h * c}")
             self.count_decoded(path, len(data))
             return SFImage(w, h, c, data)
+        if ftype == "SFCommandBuffer":
+            if not isinstance(v, list):
+                raise self.err(path, f"expected an array of commands, found {_jtype(v)}")
+            out: list = []
+            self.buffers.append((out, v, path))
+            return out
         raise self.err(path, f"field type {ftype} is not supported")
+
+    def read_buffers(self) -> None:
+        while self.buffers:
+            out, cmds, path = self.buffers.pop(0)
+            out.extend(self.command(c, f"{path}[{j}]") for j, c in enumerate(cmds))
 
     def ref(self, d: dict, key: str, path: str) -> int:
         v = self.get(d, key, path, (int, str), "a node ID or DEF name")
@@ -455,9 +611,10 @@ class _In:
         if t is None:
             raise self.err(path, f"node ID {node_id} is not defined before this command, its type "
                                  f"is unknown")
-        if not isinstance(fname, str) or not nt.node_def(t).has_field(fname):
-            raise self.err(f"{path}.field", f"unknown field {fname!r} of node {t}")
-        return nt.node_def(t).field(fname)
+        nd = node_def_of(t)
+        if not isinstance(fname, str) or not nd.has_field(fname):
+            raise self.err(f"{path}.field", f"unknown field {fname!r} of node {t.type}")
+        return nd.field(fname)
 
     def route(self, v: Any, path: str) -> Route:
         d = self.obj(v, path, "a route")
@@ -484,7 +641,12 @@ class _In:
         d = self.obj(v, path, "a command")
         name = self.get(d, "command", path, str, "the command name")
         if name == "SceneReplace":
+            # a new scene: its own PROTO list (IDs from the bitstream, known from here on)
+            self.protos = {}
+            protos = [self.proto(p, f"{path}.protos[{i}]")
+                      for i, p in enumerate(self.get(d, "protos", path, list, "PROTOs", []))]
             c = SceneReplace(self.node(d.get("root"), f"{path}.root", "SFTopNode"))
+            c.protos = protos
             routes = self.get(d, "routes", path, list, "routes", [])
             c.routes = [self.route(r, f"{path}.routes[{i}]") for i, r in enumerate(routes)]
             c.use_names = self.get(d, "use_names", path, bool, "use_names", False)
@@ -707,5 +869,6 @@ def scene_from_json(obj: Any, *, limits: Limits | None = None
         cmds = p.get(ad, "commands", ap, list, "commands")
         for j, c in enumerate(cmds):
             au.commands.append(p.command(c, f"{ap}.commands[{j}]"))
+        p.read_buffers()
         stream.access_units.append(au)
     return stream, cfg

@@ -39,7 +39,9 @@ checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position
 a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
-PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
+PROTO / EXTERNPROTO declarations come before the scene node (or, in a later scene, between
+``REPLACE SCENE BY`` and its root); a PROTO body numbers its DEF'd nodes and routes from 1 in text
+order.  ``SceneReplace.use_names`` is not
 carried by BT (it is MP4Box's ``-def`` option): it reads as False.  A .wrl whose root is not one
 grouping node gets its root nodes wrapped in a Group (BT requires one SFTopNode root).
 

@@ -244,7 +244,9 @@ class _Writer:
                 self.route_names[r.route_id] = own
             d = f"DEF {self.route_name(r.route_id)} "
             self.route_def_order.append((self.route_name(r.route_id), r.route_id))
-        return (f"{pad}{keyword.replace('ROUTE', d + 'ROUTE')} {self.name_of(r.out_node)}."
+        # "DEF R0 ROUTE ..." in a scene, "INSERT ROUTE DEF R0 ..." as a command (MP4Box's dumps)
+        head = f"{d}ROUTE" if keyword == "ROUTE" else f"{keyword} {d}".rstrip()
+        return (f"{pad}{head} {self.name_of(r.out_node)}."
                 f"{r.out_field} TO {self.name_of(r.in_node)}.{r.in_field}")
 
     def value_for(self, node_id: int, fname: str, value: Any, indent: int, prefix: str,
@@ -262,20 +264,22 @@ class _Writer:
 def sf_text(ftype: str, v: Any) -> str:
     """One SF value as BT text."""
     if ftype == "SFBool":
-        return "TRUE" if v else "FALSE"
+        return "true" if v else "false"              # MP4Box's spelling (it reads both)
     if ftype == "SFInt32":
         return str(int(v))
     if ftype == "SFFloat":
         return format_float32(v)
     if ftype == "SFTime":
-        return repr(float(v))
+        # exact; an integral time without ".0", as MP4Box prints it
+        v = float(v)
+        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
     if ftype in nt.NCOMP:
         return " ".join(format_float32(x) for x in v)
     if ftype in ("SFString", "SFScript"):
         return _quote(v)
     if ftype == "SFURL":
         if isinstance(v, ODUrl):
-            return str(v.od_id)
+            return f"od:{v.od_id}"                       # as MP4Box dumps an OD URL
         return _quote(v)
     if ftype == "SFImage":
         parts = [str(v.width), str(v.height), str(v.components)]

@@ -315,7 +315,7 @@ def test_all_commands_round_trip():
     assert "INSERT F.FAPs[1] 7" in text and "APPEND F.FAPs 8" in text
     assert "DELETE F.FAPs[-1]" in text and "XDELETE G" in text and "GLOBALQP NULL" in text
     assert "RAP AT 600 {" in text and "\nAT 500 {" in text
-    assert 'url [5 "x.png" "od:no"]' in text
+    assert 'url [od:5 "x.png" "od:no"]' in text
     url = [n for n in walk(doc.stream.access_units[0].commands[0].root)
            if n.type == "ImageTexture"][0].fields["url"]
     assert url == [ODUrl(5), "x.png", "od:no"]

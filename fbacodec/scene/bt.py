@@ -1100,10 +1100,12 @@ class _Parser:
         outer_deferred, self.deferred_buffers = self.deferred_buffers, []
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
-                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
-        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested)
+                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}),
+                 self.protos)
+        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested), and the
+        # PROTOs it declares are its own (VRML's scoping: not known after the body)
         (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-         self.proto_route_ids) = {}, set(), 0, {}, {}
+         self.proto_route_ids, self.protos) = {}, set(), 0, {}, {}, dict(self.protos)
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -1127,7 +1129,7 @@ class _Parser:
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-             self.proto_route_ids) = outer
+             self.proto_route_ids, self.protos) = outer
         self.protos[proto.name] = proto
         return proto
 

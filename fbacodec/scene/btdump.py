@@ -51,9 +51,9 @@ class _Writer:
         self.route_name_ids: dict[str, int] = {}
         self.types: dict[int, Node] = {}          # node ID -> node (commands in buffers)
         self.route_def_order: list[tuple[str, int]] = []
-        # PROTO names as the BT reader binds them: one flat table, an EXTERNPROTO's name bound
-        # at its declaration, a PROTO's after its body (so a body still sees an earlier PROTO
-        # of the same name: GPAC's dumps call several PROTOs "Proto0")
+        # PROTO names as the BT reader binds them: an EXTERNPROTO's name at its declaration, a
+        # PROTO's after its body (so a body still sees an earlier PROTO of the same name: GPAC's
+        # dumps call several PROTOs "Proto0"); the PROTOs a body declares are its own
         self.visible: dict[str, Proto] = {}
         self.renames = renames if renames is not None else {}   # id(proto) -> name written
 
@@ -113,9 +113,10 @@ class _Writer:
             return
         self.lines.append(f"{pad}] {{")
         saved = (self.id_names, self.written, self.def_order, self.route_names, self.name_ids,
-                 self.route_name_ids, self.types, self.route_def_order)
+                 self.route_name_ids, self.types, self.route_def_order, self.visible)
         self.id_names, self.written, self.def_order, self.route_names = {}, set(), [], {}
         self.name_ids, self.route_name_ids, self.types, self.route_def_order = {}, {}, {}, []
+        self.visible = dict(self.visible)
         try:
             for q in p.protos:
                 self.proto_text(q, indent + 1)
@@ -130,7 +131,7 @@ class _Writer:
             _check_text_order(name, "route", self.route_def_order)
         finally:
             (self.id_names, self.written, self.def_order, self.route_names, self.name_ids,
-             self.route_name_ids, self.types, self.route_def_order) = saved
+             self.route_name_ids, self.types, self.route_def_order, self.visible) = saved
         self.lines.append(f"{pad}}}")
         self.visible[name] = p
 

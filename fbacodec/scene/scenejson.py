@@ -487,8 +487,9 @@ class _In:
             pf = ProtoField(self.string(fn, f"{fp}.name"), ft, ev)
             p.fields.append(pf)
             if valued:
-                fd = proto_node_def(p).field(fn)
-                pf.default = (self.value(ft, fo["default"], f"{fp}.default", fd.ndt)
+                # (not proto_node_def(p) here: it caches the field table of the PROTO so far,
+                # without this default; an interface node field takes any node)
+                pf.default = (self.value(ft, fo["default"], f"{fp}.default", None)
                               if "default" in fo else
                               nt.parse_default(ft, empty_default_text(ft)))
         # known from here on, in its own body too (the decoder's rule)

@@ -96,7 +96,8 @@ def check_decode(name: str, suite: Path = SUITE):
     def go():
         enc = read_nhnt(suite / name)
         got = decode_stream(enc, gpac_compat=True)
-        ref = read_bt(_text(suite / f"{name}_dec.bt"), source=f"{name}_dec.bt").stream
+        ref = read_bt(_text(suite / f"{name}_dec.bt"), source=f"{name}_dec.bt",
+                      gpac_strings=True).stream
         d = diff(got, ref, rel_tol=REL_TOL, abs_tol=1e-30, defaults=True, config=False,
                  names=False)
         return d is None, d

@@ -256,8 +256,9 @@ _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "
 
 class _Parser:
     def __init__(self, text: str, source: str, limits: Limits | None = None,
-                 mp4box: bool = False):
+                 mp4box: bool = False, gpac_strings: bool = False):
         self.mp4box = mp4box
+        self.gpac_strings = mp4box or gpac_strings     # strings as GPAC reads and dumps them
         self.source = source
         self.text = text
         self.n = len(text)
@@ -318,7 +319,7 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
-            m = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, pos)
+            m = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
             body = m.group(1)
@@ -326,7 +327,7 @@ class _Parser:
                 raise self.limit("max_string_length", len(body), "string length",
                                  _Tok("str", "", pos, pos))
             if "\\" in body:
-                body = body.replace('\\"', '"') if self.mp4box else _UNESCAPE.sub(r"\1", body)
+                body = body.replace('\\"', '"') if self.gpac_strings else _UNESCAPE.sub(r"\1", body)
             return _Tok("str", body, pos, m.end())
         m = (_NUMTOK_RE if c in "+-0123456789." else _WORD_RE).match(text, pos)
         word = m.group()
@@ -376,7 +377,7 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
-                sm = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, i)
+                sm = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
                 pos = sm.end()
@@ -1584,7 +1585,7 @@ def _drop_if0(text: str) -> str:
 
 
 def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
-            mp4box: bool = False) -> BtDocument:
+            mp4box: bool = False, gpac_strings: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
     beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
     limits = resolve(limits)
@@ -1592,10 +1593,13 @@ def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
         text = text[1:]
     # mp4box: read as MP4Box's loader does (its node numbering, blanks after an opening quote
     # dropped), for byte-exact encoding of sources; the default reads GPAC's dumps, N<k> =
-    # ID k+1, back to their bitstream IDs, and keeps every string as written
+    # ID k+1, back to their bitstream IDs, and keeps every string as written (VRML escapes).
+    # gpac_strings (implied by mp4box): strings as GPAC's loader reads and its dumper writes
+    # them, only a backslash before a quote an escape: a coded `\"` is dumped as `\\"` (suite:
+    # bifs-text-unicode_dec.bt), so GPAC's dumps are read with it
     if "#if" in text:
         text = _drop_if0(text)
-    p = _Parser(text, source, limits, mp4box)
+    p = _Parser(text, source, limits, mp4box, gpac_strings)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()

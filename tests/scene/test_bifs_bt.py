@@ -331,6 +331,34 @@ def test_od_urls_and_strings():
     assert walk(doc.stream.access_units[0].commands[0].root)[-1].fields["url"] == ["x"]
 
 
+def test_gpac_strings_only_escape_a_quote():
+    """GPAC's dumps escape only a quote: a coded  & ' \\" > <  is dumped as "& ' \\\\" > <"
+    (bifs-text-unicode_dec.bt); read with VRML escapes it is unterminated."""
+    text = 'Group { children [ Shape { geometry Text { string ["a \\\\" b" "c\\\\d"] } } ] }'
+    with pytest.raises(ParseError, match="unterminated string"):
+        read_bt(text)
+    for kw in ({"gpac_strings": True}, {"mp4box": True}):
+        doc = read_bt(text, **kw)
+        assert walk(doc.stream.access_units[0].commands[0].root)[-1].fields["string"] == \
+            ['a \\" b', "c\\\\d"]
+    # the default still reads VRML escapes
+    doc = read_bt('Group { children [ Shape { geometry Text { string "c\\\\d" } } ] }')
+    assert walk(doc.stream.access_units[0].commands[0].root)[-1].fields["string"] == ["c\\d"]
+
+
+@pytest.mark.skipif(not (SHARED / "vectors" / "gpac-suite").is_dir(), reason="no gpac-suite")
+def test_gpac_dump_strings_read_back_to_the_coded_text():
+    suite = SHARED / "vectors" / "gpac-suite"
+    src = read_bt((suite / "bifs-text-unicode.bt").read_bytes().decode("latin-1"), mp4box=True)
+    dec = read_bt((suite / "bifs-text-unicode_dec.bt").read_text("utf-8"), gpac_strings=True)
+
+    def strings(doc):
+        return [n.fields["string"] for n in walk(doc.stream.access_units[0].commands[0].root)
+                if n.type == "Text"]
+    assert ["& ' \\\" > <" in s for s in strings(dec)] == [True]
+    assert strings(src) == strings(dec)
+
+
 def test_numbers_booleans_and_mf_forms():
     doc = read_bt("# comment\nGroup { children [ # c\n"
                   " QuantizationParameter { isLocal true position3DQuant FALSE "

@@ -18,16 +18,18 @@ GPAC compatibility:
   unsigned sign), isLocal QPs not honoured in vector-coded MFNode fields (§4.2), and the
   end-of-AU list guard of §3.6 (unless ``gpac_list_guard=False``).  Default: the intended
   decoding.  With it, fbacodec decodes every GPAC vector exactly as GPAC's own dump.
-* the list guard (``gpac_list_guard``, default = ``gpac_compat``): MF list end flags and
-  node-list end flags / field indices are not read (taken as "end") once the last byte of the
-  AU has been fetched (next bit at offset 1..7 of the last byte), and reads past the end give
-  0 bits, as in GPAC.  **Empirical refinement of §3.6:** the guard only acts while no
-  QuantizationParameter is active.  That is the one rule consistent with all of GPAC's
-  vectors: ``fba_body`` AU 2 (no QP; GPAC invents ``INSERT AT N0.children[0] NULL``) versus
-  ``fba_face_qp`` and ``qp_normals`` (MF list end flags at offsets 2-3 of the last byte under a
-  QP, which GPAC reads normally), and the gpac-pmf note that some PMF scenes needed an appended
-  byte (``pmf_body_2000`` without its extra byte ends outside its QP's scope and would be
-  misread).
+* the list guard (``gpac_list_guard``, default = ``gpac_compat``): the end flags of MF lists of
+  values (not MFNode) are not read (taken as "end") once the last byte of the AU has been
+  fetched (next bit at offset 1..7 of the last byte), and reads past the end give 0 bits, as in
+  GPAC.  Node-list and MFNode end flags are read as any other bit.  **Empirical refinement of
+  §3.6** (docs/bifs-nodes.md): the guard only acts while no QuantizationParameter is active,
+  and only on lists of values.  That is the one rule consistent with all of GPAC's vectors:
+  ``fba_body`` AU 2 (an MFInt32 list, no QP; GPAC invents ``INSERT AT N0.children[0] NULL``)
+  versus ``fba_face_qp`` and ``qp_normals`` (MF list end flags at offsets 2-3 of the last byte
+  under a QP, which GPAC reads normally), the suite scenes ``bifs-media-imagetexture-no-od``,
+  ``-sound-spatialize`` and ``bifs-command-global-qp`` (node-list and MFNode end flags in the
+  last byte, no QP, read normally by GPAC) and the suite's command buffers whose MFURL list
+  ends in their last byte (GPAC cannot decode them).
 * encoder ``gpac_compat=True``: GPAC's swapped-atan2 coding of quantised normals/rotations
   (§4.6), its silent truncation of integers that do not fit their bit count (the QP14 quirk,
   §4.5) and its collapse of the unset node-table bounds (§4.7).  By default the encoder refuses
@@ -35,8 +37,8 @@ GPAC compatibility:
   (``normal_policy="intended"`` writes the spec-consistent bits anyway), an integer that does
   not fit, and an empty quantisation range.
 * encoder ``gpac_pad=True`` appends one zero byte to an AU whose last list-related flag/index
-  lies at bit offset 1..7 of its last byte (QP or not: harmless), so that GPAC's decoder reads
-  it right (§3.6).
+  lies at bit offset 1..7 of its last byte (QP or not, node list or not: more often than the
+  guard needs, harmless), so that GPAC's decoder reads it right (§3.6).
 
 QuantizationParameter nodes decoded in an MFNode field stay in the field's list (GPAC's dumper
 keeps them too); SFTime values are returned as coded (GPAC adds the AU time to

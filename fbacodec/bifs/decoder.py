@@ -563,19 +563,16 @@ class BifsDecoder:
         if self._proto_stack and store:
             return self._node_fields_in_proto(r, node, nd, depth, values)
         def_fields = nd.def_fields
-        compat = self.gpac_list_guard
         if r.read_bit("isMask"):
             for f in def_fields:
                 if r.read_bit(f"mask bit {f.name}"):
                     values[f.name] = self._field(r, node, f, depth)
             return values
+        # GPAC reads a node's field list to its end flag even inside the AU's last byte (suite:
+        # bifs-media-imagetexture-no-od, -sound-spatialize; docs/bifs-nodes.md): no guard here
         w = nd.index_bits("DEF")
         while True:
-            if compat and self._gpac_exhausted(r):
-                break
             if r.read_bit("node list endFlag"):
-                break
-            if compat and self._gpac_exhausted(r):
                 break
             pos = r.pos
             idx = r.read(w, "DEF field index")
@@ -639,7 +636,9 @@ class BifsDecoder:
             i = 0
             while True:
                 if count is None:
-                    if not (guard and self._gpac_exhausted(r)):
+                    # the end-of-AU guard (§3.6) acts on lists of values only: an MFNode
+                    # list's end flag is read as any other bit (docs/bifs-nodes.md)
+                    if not (guard and not is_node and self._gpac_exhausted(r)):
                         end = r.read_bit("MF list endFlag")
                     else:
                         end = 1

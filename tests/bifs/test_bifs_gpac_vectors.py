@@ -10,6 +10,7 @@ import math
 import pytest
 from bitarray import bitarray
 
+from fbacodec.bits import BitReader
 from fbacodec.containers.stream import EncodedStream
 from fbacodec.bifs import quant as Q
 from fbacodec.scene.bt import read_bt
@@ -337,11 +338,43 @@ PMF = SHARED / "vectors" / "gpac-pmf"
 
 
 @pytest.mark.skipif(not (PMF / "pmf_body_2000.nhnt").exists(), reason="PMF vectors absent")
-def test_pmf_body_2000_needs_its_appended_byte_under_the_guard():
+def test_pmf_body_2000_without_its_appended_byte_is_read_alike_under_the_guard():
+    # its command frame ends in a node-list end flag and an MFNode end flag at offsets 2 and 4
+    # of the last byte; GPAC reads those (suite: bifs-media-imagetexture-no-od), so the guard,
+    # which acts on lists of values only, reads it as intended with or without the extra byte
     oti, dsi, ts, aus = read_nhnt(PMF / "pmf_body_2000")
     ok = decode_stream(EncodedStream.of(oti, dsi, aus))
     assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, aus), gpac_compat=True), config=False) is None
     cut = [(t, d[:-1], r) for t, d, r in aus]
     assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut)), config=False) is None
     assert diff(ok, decode_stream(EncodedStream.of(oti, dsi, cut), gpac_compat=True),
-                config=False) is not None
+                config=False) is None
+
+
+SUITE = SHARED / "vectors" / "gpac-suite"
+
+
+@pytest.mark.skipif(not (SUITE / "bifs-media-imagetexture-no-od.nhnt").exists(),
+                    reason="gpac-suite absent")
+@pytest.mark.parametrize("name", ["bifs-media-imagetexture-no-od", "bifs-media-sound-spatialize",
+                                  "bifs-command-global-qp"])
+def test_node_and_mfnode_end_flags_in_the_last_byte_are_read(name, monkeypatch):
+    """MP4Box's decode of these scenes (no QP active at the end of the AU) shows that GPAC reads
+    node-list and MFNode end flags inside the AU's last byte: the guard leaves them alone, and
+    gpac_compat decodes them as intended (no invented route or command)."""
+    oti, dsi, ts, aus = read_nhnt(SUITE / name)
+    intended = decode_stream(EncodedStream.of(oti, dsi, aus, ts))
+    guarded = decode_stream(EncodedStream.of(oti, dsi, aus, ts), gpac_compat=True)
+    assert diff(intended, guarded, config=False) is None
+    # and the situation is there: an end flag read at offset 1..7 of some AU's last byte
+    seen = []
+    orig = BitReader.read_bit
+
+    def spy(self, what=""):
+        if what in ("node list endFlag", "MF list endFlag") and self.pos > self.end - 8 \
+                and self.pos % 8:
+            seen.append(what)
+        return orig(self, what)
+    monkeypatch.setattr(BitReader, "read_bit", spy)
+    decode_stream(EncodedStream.of(oti, dsi, aus, ts))
+    assert seen

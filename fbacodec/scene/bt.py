@@ -11,7 +11,8 @@ MP4Box's BT loader does.  A DEF name of GPAC's dump form ``N<k>`` takes ID k+1 (
 re-reads to the IDs of the bitstream it was dumped from); the other names take the free IDs in
 order of appearance.  A comment ``# fbacodec:ids NAME=ID ...`` (written by :func:`write_bt` only
 when text order cannot express the IDs) fixes IDs explicitly; MP4Box ignores it.  Route IDs work
-the same way with ``R<k>`` names.
+the same way with ``R<k>`` names; with ``mp4box=True`` DEF'd routes take 1, 2, ... in text order
+whatever their names, as MP4Box's loader does.
 
 Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 
@@ -224,9 +225,12 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
         return out
 
     # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
-    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); GPAC's dumps name
-    # them R0, R1, ... in that same order
-    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _NO_AUTO, "route")
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1): so does mp4box=True.
+    # GPAC's dumps name the route of ID k R<k-1> whatever the order (suite:
+    # bifs-command-animated-osmo4logo_dec.bt, whose first route, ID 2, is R1): the default
+    # reading takes R<k> = ID k+1, as for nodes
+    return (assign(node_names, _AUTO_NODE, "node"),
+            assign(route_names, _NO_AUTO if mp4box else _AUTO_ROUTE, "route"))
 
 
 # --- parser ----------------------------------------------------------------------------------

@@ -359,6 +359,20 @@ def test_gpac_dump_strings_read_back_to_the_coded_text():
     assert strings(src) == strings(dec)
 
 
+def test_route_names_in_dumps_and_for_mp4box():
+    """GPAC's dumps call the route of ID k R<k-1> (bifs-command-animated-osmo4logo_dec.bt: its
+    first route is R1, ID 2); MP4Box's loader numbers DEF'd routes in text order."""
+    text = ("DEF T TimeSensor {} DEF P PositionInterpolator2D {}\n"
+            "DEF R1 ROUTE T.fraction_changed TO P.set_fraction\n"
+            "DEF X ROUTE T.fraction_changed TO P.set_fraction\n")
+    text = "Group { children [ " + text.replace("\nDEF R1", " ] }\nDEF R1", 1)
+
+    def ids(doc):
+        return [r.route_id for r in doc.stream.access_units[0].commands[0].routes]
+    assert ids(read_bt(text)) == [2, 1]
+    assert ids(read_bt(text, mp4box=True)) == [1, 2]
+
+
 def test_numbers_booleans_and_mf_forms():
     doc = read_bt("# comment\nGroup { children [ # c\n"
                   " QuantizationParameter { isLocal true position3DQuant FALSE "

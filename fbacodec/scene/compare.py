@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 from ..bifs import nodetables as nt
-from .model import BifsStream, Node, ODUrl, Route, SFImage
+from .model import BifsStream, Node, ODUrl, Proto, Route, SFImage
 
 __all__ = ["diff", "scenes_equal", "diff_nodes"]
 
@@ -79,7 +79,9 @@ class _Differ:
         if type(a) is not type(b):
             return f"{path}: {type(a).__name__} != {type(b).__name__}"
         for f in dataclasses.fields(a):
-            if not self.names and f.name == "name" and isinstance(a, Route):
+            # names=False: what the bitstream carries without useNames; a route's or a PROTO's
+            # name is not in it (GPAC's dumps call every unnamed PROTO of a list Proto0)
+            if not self.names and f.name == "name" and isinstance(a, (Route, Proto)):
                 continue
             d = self.value(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
             if d:
@@ -94,7 +96,12 @@ class _Differ:
             return f"{path}: node sharing differs (a USE in one scene is not in the other)"
         self.pairs[id(a)] = b
         self.rpairs[id(b)] = a
-        if a.type != b.type:
+        if a.proto is not None and b.proto is not None and not self.names:
+            # PROTO instances: the PROTO's ID is what the bitstream codes, not its name
+            if a.proto.proto_id != b.proto.proto_id:
+                return (f"{path}: instance of PROTO {a.type} (ID {a.proto.proto_id}) != "
+                        f"{b.type} (ID {b.proto.proto_id})")
+        elif a.type != b.type:
             return f"{path}: node {a.type} != {b.type}"
         if a.node_id != b.node_id:
             return f"{path}: {a.type} node ID {a.node_id} != {b.node_id}"

@@ -851,7 +851,9 @@ class BifsDecoder:
             raise r.error(f"SFScript value in a {node.type} node", pos=start)
         if node.script_fields is None:
             node.script_fields = []
-        names = [pf.name for pf in node.script_fields]
+        # the identifiers start with this SFScript's own declarations only (none in a field
+        # replacement: GPAC's encoder and decoder both start from an empty list)
+        names: list[str] = []
 
         def declaration():
             pos = r.pos

@@ -8,8 +8,11 @@ from ..errors import EncodeError
 from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NORMAL_HELP,
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
-                     _ndt_versions, CodingState, EVENT_TYPES, node_def_of, proto_node_def)
+                     _ndt_versions, CodingState, EVENT_TYPES, node_def_of, proto_node_def,
+                     script_node_def)
 from .config import _command_nodes
+from .script import SCRIPT_EVENTS
+from .script_enc import ScriptTextWriter, script_body
 from ..scene.model import IS, Proto, ProtoField
 from .nodetables import FIELD_TYPE_CODES
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
@@ -66,6 +69,7 @@ class BifsEncoder:
         self._pmf_mode = "auto"          # "auto", "protect" (QP14 rule of §5.1), "off"
         self.protos: dict[int, Proto] = {}      # PROTOs declared so far, by proto ID
         self._proto_stack: list[Proto] = []
+        self._in_field_replace = False
 
     @property
     def stats(self) -> BifsStats | None:
@@ -278,7 +282,11 @@ class BifsEncoder:
             w.write(1, 2)
             target = self._node_ref(w, cmd.node, "FieldReplace target")
             f = self._field_ref(w, target, cmd.field, "IN")
-            self._field(w, target, f, cmd.value, 0)
+            self._in_field_replace = True        # a Script url replaced: no declarations
+            try:
+                self._field(w, target, f, cmd.value, 0)
+            finally:
+                self._in_field_replace = False
         elif isinstance(cmd, RouteReplace):
             w.write(2, 2)
             w.write(3, 2)
@@ -537,10 +545,8 @@ class BifsEncoder:
         w.write(code, ndt_table(ndt, version)[0])
         self._def(w, node)
         if node.type == "Script":
-            # decoding SFScript is done (fbacodec.bifs.script); coding JavaScript text into
-            # its syntax tree as GPAC does (script_enc.c's own expression parser) is not
-            raise EncodeError("Script: encoding its url (JavaScript as SFScript) and field "
-                              "declarations is not supported")
+            self._script_node_fields(w, node, depth)
+            return
         nd = node_def(node.type)
         reset_on_exit = not s.coord_stored
         is_coord = node.type in COORD_NODES
@@ -579,6 +585,95 @@ class BifsEncoder:
         w.write(proto.proto_id, self.config.proto_id_bits)
         self._def(w, node)
         self._node_fields(w, node, proto_node_def(proto), depth)
+
+    # -- Script (docs/bifs-nodes.md, "Script"; fbacodec.bifs.script_enc) ------------------------
+    def _script_node_fields(self, w: BitWriter, node: Node, depth: int):
+        """A Script's fields: MP4Box codes a mask over the three static fields (url,
+        directOutput, mustEvaluate; its list form is never shorter) and always codes url, an
+        empty one as one empty SFScript.  The declared fields travel inside the SFScript."""
+        base = node_def("Script")
+        declared = {pf.name for pf in node.script_fields or ()}
+        for k in node.fields:
+            if not base.has_field(k) and k not in declared:
+                raise EncodeError(f"{_script_name(node)} has no field {k!r}")
+        proto = self._proto_stack[-1] if self._proto_stack else None
+        w.write(1, 1)                                       # isMask
+        for f in base.def_fields:
+            v = node.fields.get(f.name)
+            present = f.name == "url" or (f.name in node.fields and (
+                isinstance(v, IS) or not _is_default(f, v, signed_zero=not self.gpac_compat)))
+            w.write(int(present), 1)
+            if not present:
+                continue
+            if proto is not None:
+                w.write(int(isinstance(v, IS)), 1)
+                if isinstance(v, IS):
+                    w.write(self._is_index(proto, node, f.name, v), _proto_bits(proto))
+                    continue
+            elif isinstance(v, IS):
+                raise EncodeError(f"{_script_name(node)}.{f.name} IS {v.field} outside a PROTO")
+            if f.name == "url":
+                v = list(v) if isinstance(v, (list, tuple)) else ([] if v is None else [v])
+                self._field(w, node, f, v or [""], depth)
+            else:
+                self._field(w, node, f, v, depth)
+
+    def _is_index(self, proto: Proto, node: Node, fname: str, v: IS) -> int:
+        names = [pf.name for pf in proto.fields]
+        if v.field not in names:
+            raise EncodeError(f"{_script_name(node)}.{fname} IS {v.field}: PROTO {proto.name} "
+                              f"has no such field")
+        return names.index(v.field)
+
+    def _sfscript(self, w: BitWriter, node: Node, text, depth: int):
+        """One SFScript: the Script's field declarations (list form unless the count form is
+        shorter, as MP4Box chooses; none in a field replacement), a reserved 1 bit, then the
+        functions of its JavaScript (:class:`~fbacodec.bifs.script_enc.ScriptTextWriter`)."""
+        where = _script_name(node)
+        if node.type != "Script" or node.proto is not None:
+            raise EncodeError(f"an SFScript value in a {node.type} node")
+        if not isinstance(text, str):
+            raise EncodeError(f"{where}.url: a script text is needed, not {text!r}")
+        decls = [] if self._in_field_replace else list(node.script_fields or ())
+        names: list[str] = []
+        n = len(decls)
+        use_list = not n + 1 > 4 + bitsize(n)
+        w.write(int(use_list), 1)
+        if not use_list:
+            w.write(bitsize(n), 4)
+            w.write(n, bitsize(n))
+        proto = self._proto_stack[-1] if self._proto_stack else None
+        nd = script_node_def(node) if decls else None
+        for pf in decls:
+            if use_list:
+                w.write(0, 1)
+            if pf.event not in SCRIPT_EVENTS or pf.type not in FIELD_TYPE_CODES or \
+                    pf.type in ("SFScript", "MFScript"):
+                raise EncodeError(f"{where}: declaration {pf.event} {pf.type} {pf.name} "
+                                  f"cannot be coded")
+            w.write(SCRIPT_EVENTS.index(pf.event), 2)
+            w.write(FIELD_TYPE_CODES[pf.type], 6)
+            self._name(w, pf.name)
+            names.append(pf.name)
+            v = node.fields.get(pf.name)
+            if proto is not None:
+                w.write(int(isinstance(v, IS)), 1)
+                if isinstance(v, IS):
+                    w.write(self._is_index(proto, node, pf.name, v), _proto_bits(proto))
+                    continue
+            elif isinstance(v, IS):
+                raise EncodeError(f"{where}.{pf.name} IS {v.field} outside a PROTO")
+            if pf.event == "field":
+                w.write(1, 1)                    # hasInitialValue: MP4Box always sends one
+                value = v if pf.name in node.fields else pf.default
+                self._field(w, node, nd.field(pf.name), value, depth)
+            elif pf.name in node.fields:
+                raise EncodeError(f"{where}.{pf.name} is an {pf.event}: it has no value")
+        if use_list:
+            w.write(1, 1)
+        w.write(1, 1)                            # reserved
+        ScriptTextWriter(w, self._name, names, where=where, line=getattr(text, "line", None),
+                         leak_emulated_bits=self.gpac_compat).functions(script_body(text))
 
     def _node_fields(self, w: BitWriter, node: Node, nd: NodeDef, depth: int):
         if self._proto_stack:
@@ -758,6 +853,9 @@ class BifsEncoder:
         if sftype == "SFCommandBuffer":
             self._command_buffer(w, node, f, value, depth)
             return
+        if sftype == "SFScript":
+            self._sfscript(w, node, value, depth)
+            return
         s = self.s
         start = w.pos
         try:
@@ -884,3 +982,11 @@ class BifsEncoder:
         w.write_bytes(b)
 
 
+def _script_name(node: Node) -> str:
+    if node.node_id is None:
+        return "Script"
+    return f"Script {node.name}" if node.name else f"Script (node ID {node.node_id})"
+
+
+def _proto_bits(proto: Proto) -> int:
+    return bitsize(len(proto.fields) - 1) if proto.fields else 0

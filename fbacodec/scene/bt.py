@@ -73,7 +73,7 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, IS, Proto, ProtoField)
+                    SceneReplace, SFImage, IS, Proto, ProtoField, SourceText)
 
 __all__ = ["BtDocument", "read_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -558,7 +558,7 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a script string ({what})")
             self.next()
-            return t.text
+            return SourceText(t.text, self.source, self.line_col(t.pos)[0])
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:

@@ -59,6 +59,8 @@ class _Differ:
                 if d:
                     return d
             return None
+        if isinstance(a, str) and isinstance(b, str):     # a SourceText is a str
+            return None if str(a) == str(b) else f"{path}: {a!r} != {b!r}"
         if isinstance(a, (SFImage, ODUrl, str)) or isinstance(b, (SFImage, ODUrl, str)):
             return None if (type(a) is type(b) and a == b) else f"{path}: {a!r} != {b!r}"
         if type(a) is not type(b):

@@ -47,6 +47,20 @@ class Node:
         return f"<Node {self.type}{d} {sorted(self.fields)}>"
 
 
+class SourceText(str):
+    """A text value that remembers where it was read (``source`` name, 1-based ``line`` of its
+    first character), so that a coder refusing part of it can say where: the BT reader gives
+    a Script's url its BT line.  It is a plain ``str`` for everything else."""
+
+    source: str | None
+    line: int | None
+
+    def __new__(cls, text: str, source: str | None = None, line: int | None = None):
+        obj = super().__new__(cls, text)
+        obj.source, obj.line = source, line
+        return obj
+
+
 @dataclass(frozen=True)
 class SFImage:
     width: int

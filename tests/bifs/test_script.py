@@ -9,7 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from fbacodec.bifs.script import ScriptTextReader
 from fbacodec.bits import BitReader, BitWriter
-from fbacodec.errors import BitstreamError, EncodeError, ParseError
+from fbacodec.errors import BitstreamError, ParseError
 from fbacodec.scene.bt import read_bt
 from fbacodec.scene.btdump import write_bt
 from fbacodec.scene.compare import diff
@@ -168,10 +168,12 @@ def test_bt_refuses_a_declaration_twice_and_unknown_types():
         read_bt("Script { field SFBool url TRUE }")
 
 
-def test_encoder_refuses_script_naming_it():
-    from fbacodec.bifs.codec import encode_stream
-    with pytest.raises(EncodeError, match="Script: encoding its url"):
-        encode_stream(read_bt(BT).stream)
+def test_bt_script_encodes_and_decodes_back():
+    # the encoder (fbacodec.bifs.script_enc, tests in test_script_enc.py) and this decoder agree
+    from fbacodec.bifs.codec import decode_stream, encode_stream
+    doc = read_bt(BT)
+    back = decode_stream(encode_stream(doc.stream))
+    assert diff(doc.stream, back, defaults=True, names=False) is None
 
 
 # --- the suite's Script scenes -------------------------------------------------------------

@@ -624,6 +624,10 @@ class ScriptTextWriter:
             elif cur == "function":
                 e = E_FUNCTION
             elif cur in ("+", "-"):
+                if prev == BOOL:
+                    # MP4Box takes it for a sign (a boolean does not end an operand for it)
+                    # and codes two operands side by side
+                    raise self.error(f"'{cur}' after a boolean")
                 if prev in _OPERAND_END:
                     e = _OP_CODE[cur]
                 elif cur == "+":

@@ -282,6 +282,9 @@ class _Parser:
         self.warned_od = False                      # OD commands skipped (one warning)
         self.deferred_buffers: list = []            # command buffers with forward references
         self.protos: dict[str, Proto] = {}          # PROTOs declared so far, by name
+        # PROTOs hidden by a later one of the same name, latest last (GPAC's dumps call several
+        # PROTOs "Proto0": an instance that does not fit the visible one is tried on these)
+        self.shadowed: dict[str, list[Proto]] = {}
         self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
         self.scene_protos: list[Proto] = []
         self.od_only_block = False
@@ -784,7 +787,33 @@ class _Parser:
             return node
         return self.node(ndt, what)
 
-    def node(self, ndt: str | None, what: str) -> Node:
+    def instance_among(self, ndt: str | None, what: str, name: str,
+                       hidden: list[Proto]) -> Node:
+        """An instance of a PROTO name declared more than once: the visible PROTO first, then
+        the hidden ones, latest first, until one takes the instance's fields (GPAC's dumps:
+        bifs-misc-hc-proto-depthgroup, bifs-externproto-nood)."""
+        start = self.mark()
+        snap = (dict(self.defined), set(self.scope), len(self.pending_routes),
+                len(self.deferred_buffers), self.nodes, self.depth)
+        first = None
+        for proto in [self.protos[name]] + hidden[::-1]:
+            try:
+                return self.node(ndt, what, proto)
+            except ParseError as e:
+                first = first or e
+                d, sc, nr, nb, self.nodes, self.depth = snap
+                self.defined, self.scope = dict(d), set(sc)
+                del self.pending_routes[nr:]
+                del self.deferred_buffers[nb:]
+                self.rewind(start)
+        raise first
+
+    def node(self, ndt: str | None, what: str, proto: Proto | None = None) -> Node:
+        if self.shadowed and proto is None:
+            t = self.peek(2) if self.is_word("DEF") else self.peek()
+            hidden = self.shadowed.get(t.text) if t.text in self.protos else None
+            if hidden:
+                return self.instance_among(ndt, what, t.text, hidden)
         name_tok = None
         if self.is_word("DEF"):
             self.next()
@@ -792,7 +821,7 @@ class _Parser:
         t = self.expect_word(f"a node type ({what})")
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
-        proto = self.protos.get(t.text)
+        proto = proto or self.protos.get(t.text)
         if proto is not None:
             node, nd = Node(t.text, proto=proto), proto_node_def(proto)
         elif not nt.is_known_node(t.text):
@@ -1080,23 +1109,21 @@ class _Parser:
         self.next()
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
-            a, b, c = self.peek(), self.peek(1), self.peek(2)
-            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
-                    and not c.text and a.end == b.pos and b.end == c.pos:
-                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
-                # empty strings
-                self.next()
-                self.next()
-                self.next()
-                w = b.text
-                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
+            a = self.peek()
+            j = self.text.find('""', a.end) if a.kind == "str" and not a.text else -1
+            w = self.text[a.end:j] if j > a.end else ""
+            if w and not any(ch in w for ch in ' \t\r\n"'):
+                # GPAC writes (and reads) ""od:20"" / ""urn:..."" / ""lib.bt#NAME"": the URL
+                # between two empty strings, read as raw text (a '#' in it is no comment)
+                self.rewind(j + 2)
+                proto.extern_urls = [ODUrl(self._od_id(a, w[3:], "EXTERNPROTO url", True))
                                      if w[:3].lower() == "od:" else w]
             else:
                 proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
                                      if self.is_punct("[") else
                                      [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
             del fd
-            self.protos[proto.name] = proto
+            self._bind_proto(proto)
             return proto
         # the name is bound after the body: inside it, the name is still an earlier PROTO's
         # (GPAC's dumps name several PROTOs "Proto0": bifs-proto-multiple_dec.bt)
@@ -1106,11 +1133,13 @@ class _Parser:
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
                  getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}),
-                 self.protos)
+                 self.protos, self.shadowed)
         # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested), and the
         # PROTOs it declares are its own (VRML's scoping: not known after the body)
         (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-         self.proto_route_ids, self.protos) = {}, set(), 0, {}, {}, dict(self.protos)
+         self.proto_route_ids, self.protos, self.shadowed) = ({}, set(), 0, {}, {},
+                                                              dict(self.protos),
+                                                              dict(self.shadowed))
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -1134,9 +1163,15 @@ class _Parser:
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-             self.proto_route_ids, self.protos) = outer
-        self.protos[proto.name] = proto
+             self.proto_route_ids, self.protos, self.shadowed) = outer
+        self._bind_proto(proto)
         return proto
+
+    def _bind_proto(self, proto: Proto) -> None:
+        old = self.protos.get(proto.name)
+        if old is not None and old is not proto:
+            self.shadowed[proto.name] = self.shadowed.get(proto.name, []) + [old]
+        self.protos[proto.name] = proto
 
     def script_declaration(self, node: Node, et: _Tok) -> None:
         """``eventIn SFTime act``, ``eventOut SFFloat x``, ``field SFInt32 count 0``: one of a

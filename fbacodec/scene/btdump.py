@@ -401,12 +401,13 @@ def _dump_order(nd: nt.NodeDef, fields: dict) -> list:
 
 def _extern_urls_text(urls: list) -> str:
     """An EXTERNPROTO's URLs as MP4Box writes one: ``"od:20"`` for an object descriptor,
-    ``""urn:...""`` (the URL between two empty strings) for a plain word; a list otherwise."""
+    ``""urn:...""`` (the URL between two empty strings) for a URL without blanks or quotes; a
+    list otherwise."""
     if len(urls) == 1:
         u = urls[0]
         if isinstance(u, ODUrl):
             return f'"od:{u.od_id}"'
-        if _NAME.match(u) and u not in _RESERVED and u[:3].lower() != "od:":
+        if u and not any(ch in u for ch in ' \t\r\n"\\') and u[:3].lower() != "od:":
             return f'""{u}""'
     return mf_text("SFURL", urls)
 

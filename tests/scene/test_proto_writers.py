@@ -199,6 +199,27 @@ def test_shadowed_proto_name_is_renamed():
     assert aus(js, cfg) == aus(s, s.config)
 
 
+def test_reader_takes_gpac_dumps_of_same_named_protos():
+    """GPAC's dumps call several PROTOs "Proto0" and write a URL with '#' between two empty
+    strings (bifs-misc-hc-proto-depthgroup, bifs-externproto-nood): an instance that does not
+    fit the visible PROTO is read as the hidden one it fits."""
+    text = ('EXTERNPROTO Proto0 [\n exposedField SFFloat _field0 1\n] ""lib.bt#GEOMETRY""\n\n'
+            'EXTERNPROTO Proto0 [\n exposedField SFBool _field1 true\n] ""urn:x:y""\n\n'
+            "OrderedGroup { children [ Proto0 { _field0 2 } Proto0 { _field1 false } ] }\n")
+    doc = read_bt(text, source="dump")
+    sr = doc.stream.access_units[0].commands[0]
+    assert [p.extern_urls for p in sr.protos] == [["lib.bt#GEOMETRY"], ["urn:x:y"]]
+    kids = sr.root.fields["children"]
+    assert [k.proto.proto_id for k in kids] == [1, 2]
+    assert kids[0].fields == {"_field0": 2.0} and kids[1].fields == {"_field1": False}
+    with pytest.raises(ParseError, match="unknown field '_field9' of node Proto0"):
+        read_bt(text.replace("_field0 2", "_field9 2"))
+    # written back, the first PROTO gets a name of its own
+    back = read_bt(write_bt(doc), source="written")
+    assert [k.proto.proto_id for k in
+            back.stream.access_units[0].commands[0].root.fields["children"]] == [1, 2]
+
+
 def test_proto_body_ids_out_of_text_order_are_refused():
     p = Proto(1, "P", [])
     p.body = [Node("WorldInfo", node_id=2), Node("WorldInfo", node_id=1)]

@@ -106,7 +106,7 @@ def check_decode(name: str, suite: Path = SUITE):
 def check_encode(name: str, suite: Path = SUITE):
     from fbacodec.containers.nhnt import read_nhnt
     from fbacodec.scene.bt import read_bt
-    from fbacodec.scene.files import encode_scene
+    from fbacodec.scene.files import encode_scene, mp4box_config
 
     def first_difference(enc, ref) -> str | None:
         if enc.dsi != ref.dsi:
@@ -134,7 +134,8 @@ def check_encode(name: str, suite: Path = SUITE):
         try:
             # GPAC compatibility: MP4Box's node numbering of the source and its encoder quirks
             doc2 = read_bt(_text(suite / f"{name}.bt"), source=f"{name}.bt", mp4box=True)
-            d2 = first_difference(encode_scene(doc2.stream, doc2.config, gpac_compat=True), ref)
+            d2 = first_difference(encode_scene(doc2.stream, mp4box_config(doc2.stream, doc2.config),
+                                               gpac_compat=True), ref)
         except FbaCodecError:
             d2 = d
         return d2 is None, ("gpac_compat" if d2 is None else d)

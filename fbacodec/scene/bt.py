@@ -1002,7 +1002,17 @@ class _Parser:
                                      first_root_tok)
                 root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
         stream = doc.stream
-        if root is not None or top_routes:
+        # MP4Box's BT loader opens AU 0 with a SceneReplace whatever the file holds, so a file
+        # without a scene node still codes one with a NULL root (suite: bifs-remoteiod, an IOD
+        # only), unless an AT 0 block replaces the scene itself or the scene stream is imported
+        # (an ES_Descriptor with a muxInfo: a wrapper); an empty text stays an empty stream
+        scene_at_0 = any(isinstance(c, SceneReplace) for au in aus if au.time == 0
+                         for c in au.commands)
+        es = _scene_es(doc.iod) if doc.iod is not None else None
+        imported = es is not None and _ci(es, "muxInfo") is not None
+        empty = doc.iod is None and not aus
+        if root is not None or top_routes or self.scene_protos or not (
+                scene_at_0 or imported or empty):
             stream.access_units.append(AccessUnit(
                 0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)

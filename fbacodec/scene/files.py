@@ -22,6 +22,7 @@ line/column for text, BitstreamError with the bit position for streams).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 import warnings
@@ -41,7 +42,7 @@ from ..fileio import write_outputs
 from .stats import bifs_stats
 
 __all__ = ["SCENE_EXTENSIONS", "Scene", "scene_kind", "load_scene", "parse_scene",
-           "encode_scene", "scene_output_files", "save_scene", "scene_stats", "stats_of_bytes",
+           "encode_scene", "mp4box_config", "scene_output_files", "save_scene", "scene_stats", "stats_of_bytes",
            "raw_stream", "read_bifs_stream", "write_bifs_stream"]
 
 #: extension -> kind (the CLI's kind names)
@@ -172,6 +173,16 @@ def _with_config(stream: BifsStream, config: BifsConfig | None) -> BifsStream:
     return out
 
 
+def mp4box_config(stream: BifsStream, config: BifsConfig | None) -> BifsConfig:
+    """The config MP4Box starts from for a loaded scene: ``config`` (the source's BIFSConfig),
+    or, where the source has none (``config`` None), the stream's with ``pixelMetric = 1``:
+    MP4Box's scene context is pixel-metric unless a BIFSConfig says otherwise (suite:
+    ``bifs-remoteiod``, ``bifs-externproto-mfurl-lib``, ``bifs-all-utf16``)."""
+    if config is not None:
+        return config
+    return dataclasses.replace(stream.config, pixel_metric=True)
+
+
 def encode_scene(stream: BifsStream, config: BifsConfig | None = None, *, use_names: bool = False,
                  predictive: bool = False, gpac_compat: bool = False, gpac_pad: bool = False,
                  pmf_intra_mode: int | None = None, pmf_fields=None) -> EncodedStream:
@@ -250,7 +261,8 @@ def scene_output_files(stream: BifsStream, config: BifsConfig | None, path: str,
     """The files :func:`save_scene` would write, as ``[(path, bytes), ...]`` (nothing written)."""
     kind = kind or _output_kind(path)
     if kind in ("bifs", "nhnt"):
-        encoded = encode_scene(stream, config, use_names=use_names, predictive=predictive,
+        cfg = mp4box_config(stream, config) if gpac_compat else config
+        encoded = encode_scene(stream, cfg, use_names=use_names, predictive=predictive,
                                gpac_compat=gpac_compat, gpac_pad=gpac_pad)
         if kind == "bifs":
             return [(path, write_bifs_file(encoded))]

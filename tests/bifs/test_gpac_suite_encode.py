@@ -1,0 +1,115 @@
+"""Focused tests for the constructs behind the GPAC-suite encode fixes of issue 9 (not Script):
+each one on a small scene of our own, and, where the suite is present, byte for byte against
+MP4Box's encoding of the suite scene that showed it."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+from paths import GPAC_SUITE
+
+from fbacodec.containers.nhnt import read_nhnt
+from fbacodec.scene.bt import read_bt
+from fbacodec.scene.files import encode_scene, mp4box_config, scene_output_files
+from fbacodec.scene.model import SceneReplace
+
+
+def suite_scene(name: str):
+    """(BT document read as MP4Box reads it, MP4Box's EncodedStream) of a suite scene."""
+    if not (GPAC_SUITE / f"{name}.nhnt").is_file():
+        pytest.skip(f"GPAC suite scene {name} not available")
+    raw = (GPAC_SUITE / f"{name}.bt").read_bytes()
+    text = raw.decode("utf-16") if raw.startswith(b"\xff\xfe") else raw.decode("latin-1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        doc = read_bt(text, f"{name}.bt", mp4box=True)
+    return doc, read_nhnt(GPAC_SUITE / name)
+
+
+def encode_like_mp4box(doc):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return encode_scene(doc.stream, mp4box_config(doc.stream, doc.config), gpac_compat=True)
+
+
+def assert_same_bytes(enc, ref):
+    assert enc.dsi == ref.dsi
+    assert [(s.time, s.data) for s in enc.samples] == [(s.time, s.data) for s in ref.samples]
+
+
+# --- a BT file without a scene node still has a SceneReplace in AU 0 -------------------------
+
+IOD_ONLY = """InitialObjectDescriptor {
+ objectDescriptorID 1
+ URLString "elsewhere"
+}
+"""
+
+
+def test_iod_only_file_has_an_empty_scene_replace():
+    doc = read_bt(IOD_ONLY)
+    [au] = doc.stream.access_units
+    assert au.time == 0 and au.is_rap
+    [cmd] = au.commands
+    assert isinstance(cmd, SceneReplace) and cmd.root is None and cmd.routes == []
+
+
+def test_empty_text_and_wrappers_stay_empty():
+    assert read_bt("").stream.access_units == []
+    wrapper = """InitialObjectDescriptor { esDescr [ ES_Descriptor { ES_ID 1
+      decConfigDescr DecoderConfigDescriptor { streamType 3 objectTypeIndication 1 }
+      muxInfo MuxInfo { fileName "scene.nhnt" } } ] }"""
+    assert read_bt(wrapper).stream.access_units == []
+
+
+def test_at_blocks_without_scene_get_the_scene_replace_first():
+    doc = read_bt("AT 500 { REPLACE SCENE BY OrderedGroup {} }")
+    assert [(au.time, type(au.commands[0]).__name__, au.commands[0].root is None)
+            for au in doc.stream.access_units] == [(0, "SceneReplace", True),
+                                                  (500, "SceneReplace", False)]
+    only_at = read_bt("AT 0 { REPLACE SCENE BY OrderedGroup {} }")
+    assert len(only_at.stream.access_units) == 1      # no second, empty SceneReplace
+    assert only_at.stream.access_units[0].commands[0].root.type == "OrderedGroup"
+
+
+def test_suite_remoteiod_bytes():
+    doc, ref = suite_scene("bifs-remoteiod")
+    assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- no BIFSConfig in the source: MP4Box's scene context is pixel-metric ----------------------
+
+NO_CONFIG = "OrderedGroup { children [ Transform2D { translation 10 20 } ] }"
+
+
+def test_mp4box_config_pixel_metric_only_without_source_config():
+    doc = read_bt(NO_CONFIG)
+    assert doc.config is None and not doc.stream.config.pixel_metric
+    assert mp4box_config(doc.stream, None).pixel_metric
+    given = read_bt("InitialObjectDescriptor { esDescr [ ES_Descriptor { ES_ID 1 decConfigDescr "
+                    "DecoderConfigDescriptor { streamType 3 decSpecificInfo BIFSConfig { "
+                    "isCommandStream true } } } ] }\n" + NO_CONFIG)
+    assert given.config is not None and not mp4box_config(given.stream, given.config).pixel_metric
+
+
+def test_gpac_compat_output_sets_pixel_metric():
+    doc = read_bt(NO_CONFIG)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = scene_output_files(doc.stream, doc.config, "x.nhnt")
+        compat = scene_output_files(doc.stream, doc.config, "x.nhnt", gpac_compat=True)
+    info = ({p.rsplit(".", 1)[1]: d for p, d in plain},
+            {p.rsplit(".", 1)[1]: d for p, d in compat})
+    # 5 bits nodeIDbits 1, 5 bits routeIDbits 0, isCommandStream, pixelMetric, hasSize 0
+    assert info[0]["info"] == bytes.fromhex("0820")
+    assert info[1]["info"] == bytes.fromhex("0830")
+    assert info[0]["media"] == info[1]["media"]
+
+
+@pytest.mark.parametrize("name", ["bifs-externproto-mfurl-lib", "bifs-remoteiod"])
+def test_suite_scenes_without_bifsconfig(name):
+    doc, ref = suite_scene(name)
+    assert doc.config is None
+    assert_same_bytes(encode_like_mp4box(doc), ref)

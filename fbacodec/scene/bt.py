@@ -172,12 +172,26 @@ class _Tok:
 
 # --- ID assignment ---------------------------------------------------------------------------
 
+def _next_available_id(taken) -> int:
+    """GPAC's scene graph's next available node ID: 1 in an empty graph, else the first gap
+    above the smallest ID in use (so IDs below it stay free: {3, 4, 6} gives 5)."""
+    if not taken:
+        return 1
+    ids = sorted(taken)
+    last = ids[0]
+    for i in ids[1:]:
+        if i > last + 1:
+            break
+        last = i
+    return last + 1
+
+
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
     MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
-    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
-    (IDs given so far) + 1."""
+    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the scene graph's next
+    available ID (:func:`_next_available_id`)."""
     fixed = {}
     for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
@@ -206,10 +220,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 if m and int(m.group(1)) >= 1 and int(m.group(1)) + 1 not in taken:
                     take(t.text, int(m.group(1)) + 1, t)
                     continue
-                num = len(out) + 1
-                while num in taken:
-                    num += 1
-                take(t.text, num, t)
+                take(t.text, _next_available_id(taken), t)
             return out
         for t in names:
             m = auto.match(t.text)

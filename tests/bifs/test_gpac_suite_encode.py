@@ -113,3 +113,40 @@ def test_suite_scenes_without_bifsconfig(name):
     doc, ref = suite_scene(name)
     assert doc.config is None
     assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- MP4Box's node numbering: the scene graph's next available ID ----------------------------
+
+def test_next_available_id_is_the_first_gap_above_the_smallest():
+    from fbacodec.scene.bt import _next_available_id
+    assert _next_available_id(set()) == 1
+    assert _next_available_id({1, 2, 3}) == 4
+    assert _next_available_id({3, 4, 6}) == 5          # 1 and 2 stay free
+    assert _next_available_id({2, 3, 4, 5, 6, 7, 8, 10, 11}) == 9
+
+
+def ids_of(text: str) -> dict[str, int]:
+    return read_bt(text, mp4box=True).names
+
+
+def test_mp4box_numbering_of_n0_and_other_names():
+    # N1..N7 and N9 take k+1; N0 (and any other name) the first gap above the smallest ID
+    names = " ".join(f"DEF N{k} Transform2D {{}}" for k in (1, 2, 3, 4, 5, 6, 7, 9))
+    ids = ids_of(f"OrderedGroup {{ children [ {names} DEF N0 Transform2D {{}} "
+                 f"DEF Other Transform2D {{}} ] }}")
+    assert ids["N0"] == 9 and ids["Other"] == 11 and ids["N9"] == 10
+    # a name before any N<k>: ID 1; then N0 gets 2 and N1 finds 2 taken
+    ids = ids_of("OrderedGroup { children [ DEF A Transform2D {} DEF N0 Transform2D {} "
+                 "DEF N1 Transform2D {} ] }")
+    assert ids == {"A": 1, "N0": 2, "N1": 3}
+    # IDs below the smallest one in use are not handed out
+    ids = ids_of("OrderedGroup { children [ DEF N4 Transform2D {} DEF B Transform2D {} ] }")
+    assert ids == {"N4": 5, "B": 6}
+
+
+@pytest.mark.parametrize("name", ["bifs-2D-interactivity-keysensor",
+                                  "bifs-2D-positioning-transformmatrix2D",
+                                  "bifs-interpolation-timesensor-enabled"])
+def test_suite_scenes_with_mp4box_numbering(name):
+    doc, ref = suite_scene(name)
+    assert_same_bytes(encode_like_mp4box(doc), ref)

@@ -187,7 +187,8 @@ def _next_available_id(taken) -> int:
 
 
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+                err, mp4box: bool = False,
+                inserted: set[int] = frozenset()) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
     MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
     k >= 1 takes ID k+1 if free, any other name (``N0`` included) the scene graph's next
@@ -234,10 +235,46 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 take(t.text, nxt, t)
         return out
 
+    def assign_routes_mp4box() -> dict[str, int]:
+        # MP4Box's loader (docs/bifs-nodes.md): a name met again keeps its ID; the name of an
+        # INSERT ROUTE DEF of the form R<k> (k >= 1) takes k+1 if no route has it; any other
+        # takes the next route ID: max scene route ID + 1 until an inserted route set the
+        # "max defined" ID, then that maximum + 1
+        out: dict[str, int] = {}
+        used: set[int] = set()
+        scene_max = max_defined = 0
+        for t in names_fixed(route_names, out, used):
+            if t.text in out:
+                continue
+            num = 0
+            m = re.match(r"R([0-9]{1,9})", t.text) if t.pos in inserted else None
+            if m and int(m.group(1)) and int(m.group(1)) + 1 not in used:
+                num = int(m.group(1)) + 1
+            elif max_defined:
+                max_defined += 1
+                num = max_defined
+            else:
+                num = scene_max + 1
+            out[t.text] = num
+            used.add(num)
+            if t.pos in inserted:
+                max_defined = max(max_defined, num)
+            else:
+                scene_max = max(scene_max, num)
+        return out
+
+    def names_fixed(names: list[_Tok], out: dict[str, int], used: set[int]) -> list[_Tok]:
+        for t in names:
+            if t.text in fixed:
+                out[t.text] = fixed[t.text]
+                used.add(fixed[t.text])
+        return names
+
     # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
     # scene bifs-command-delete-route: its only route, "R1", gets ID 1); GPAC's dumps name
     # them R0, R1, ... in that same order
-    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _NO_AUTO, "route")
+    routes = assign_routes_mp4box() if mp4box else assign(route_names, _NO_AUTO, "route")
+    return assign(node_names, _AUTO_NODE, "node"), routes
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -374,6 +411,7 @@ class _Parser:
         first, by one regular-expression pass over the text) and the ids pragma."""
         node_names: list[_Tok] = []
         route_names: list[_Tok] = []
+        inserted: set[int] = set()          # positions of the names of INSERT ROUTE DEF
         pragmas: list[tuple[str, int, _Tok]] = []
         distinct: set[str] = set()
         text, n, pos = self.text, self.n, 0
@@ -427,12 +465,14 @@ class _Parser:
                                                         before[-6] in _TOKEN_BOUNDARY)
             is_route = (nxt.kind == "word" and nxt.text == "ROUTE") or after_route
             (route_names if is_route else node_names).append(name)
+            if after_route:
+                inserted.add(name.pos)
             if name.text not in distinct:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
         return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
-                           self.mp4box)
+                           self.mp4box, inserted)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:

@@ -150,3 +150,39 @@ def test_mp4box_numbering_of_n0_and_other_names():
 def test_suite_scenes_with_mp4box_numbering(name):
     doc, ref = suite_scene(name)
     assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- MP4Box's route numbering: INSERT ROUTE DEF R<k> takes k+1 -------------------------------
+
+ROUTE_SCENE = """OrderedGroup { children [ DEF TS TimeSensor {} DEF SI ScalarInterpolator {}
+  Shape { appearance Appearance { material DEF M Material2D {} } } ] }
+DEF First ROUTE TS.fraction_changed TO SI.set_fraction
+AT 1000 {
+ INSERT ROUTE DEF R3 SI.value_changed TO M.transparency
+ INSERT ROUTE DEF Other TS.fraction_changed TO SI.set_fraction
+ INSERT ROUTE DEF R4 TS.fraction_changed TO SI.set_fraction
+}
+AT 2000 {
+ DELETE ROUTE R3
+ INSERT ROUTE DEF R3 SI.value_changed TO M.transparency
+}
+"""
+
+
+def test_mp4box_route_numbering():
+    doc = read_bt(ROUTE_SCENE, mp4box=True)
+    # First: a scene route, max route ID + 1 = 1; R3 -> 4; Other: the "max defined" ID (4)
+    # + 1 = 5; R4 -> 5 is taken: 6; R3 again keeps 4
+    assert doc.route_names == {"First": 1, "R3": 4, "Other": 5, "R4": 6}
+    ids = [getattr(c, "route", None) and c.route.route_id
+           for au in doc.stream.access_units[1:] for c in au.commands]
+    assert ids == [4, 5, 6, None, 4]
+    # the default reading (GPAC's dumps) keeps numbering in text order
+    assert read_bt(ROUTE_SCENE).route_names == {"First": 1, "R3": 2, "Other": 3, "R4": 4}
+
+
+@pytest.mark.parametrize("name", ["bifs-command-animated-osmo4logo", "bifs-command-delete-route",
+                                  "bifs-command-insert-route"])
+def test_suite_scenes_with_mp4box_route_numbering(name):
+    doc, ref = suite_scene(name)
+    assert_same_bytes(encode_like_mp4box(doc), ref)

@@ -313,6 +313,8 @@ class _Parser:
         self.pos = 0                                # where the next token not in buf starts
         self.buf: list[_Tok] = []                   # look-ahead tokens, buf[0] the current one
         self.defined: dict[str, Node] = {}          # DEF name -> the current Node of that name
+        self.def_types: dict[str, list[tuple[int, str]]] = {}   # DEF name -> (pos, node type)
+        self.forward: dict[str, Node] = {}          # USE'd before its DEF: the Node to fill
         self.scope: set[str] = set()                # names DEF'd in the current command
         self.depth = 0
         self.nodes = 0
@@ -415,7 +417,8 @@ class _Parser:
         pragmas: list[tuple[str, int, _Tok]] = []
         distinct: set[str] = set()
         text, n, pos = self.text, self.n, 0
-        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1}   # next occurrence (str.find)
+        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1, "USE": -1}   # next occurrence
+        defs_seen: set[str] = set()
         while True:
             for key, at in ahead.items():
                 if at < pos:
@@ -458,7 +461,17 @@ class _Parser:
             name = self.scan(pos)
             if name.kind != "word":
                 continue
+            if text.startswith("USE", i):
+                # MP4Box gives a name USE'd before its DEF its ID where the USE is (its loader
+                # makes a placeholder node there); the default reading numbers by DEFs only
+                if self.mp4box and name.text not in defs_seen:
+                    defs_seen.add(name.text)
+                    node_names.append(name)
+                continue
             nxt = self.scan(name.end)
+            if nxt.kind == "word" and nxt.text != "ROUTE":
+                self.def_types.setdefault(name.text, []).append((name.pos, nxt.text))
+            defs_seen.add(name.text)
             # "DEF R ROUTE ..." or GPAC's "INSERT ROUTE DEF R ..." name a route
             before = text[max(0, i - 40):i].rstrip()
             after_route = before.endswith("ROUTE") and (len(before) == 5 or
@@ -815,10 +828,9 @@ class _Parser:
         if t.text == "USE":
             self.next()
             nt_ = self.expect_word(f"a DEF name after USE ({what})")
-            node = self.defined.get(nt_.text)
+            node = self.defined.get(nt_.text) or self.forward.get(nt_.text)
             if node is None:
-                raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
-                                 f"before", nt_)
+                node = self.forward_use(nt_)
             if node.proto is None and not _node_in_ndt(node.type, ndt):
                 raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
                                  f"(expects {ndt})", nt_)
@@ -834,7 +846,10 @@ class _Parser:
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
         proto = self.protos.get(t.text)
-        if proto is not None:
+        ahead = self.forward.pop(name_tok.text, None) if name_tok is not None else None
+        if ahead is not None and ahead.type == t.text and not self.proto_stack:
+            node, nd = ahead, _node_def(ahead)        # the node a USE before this DEF made
+        elif proto is not None:
             node, nd = Node(t.text, proto=proto), proto_node_def(proto)
         elif not nt.is_known_node(t.text):
             raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
@@ -857,14 +872,22 @@ class _Parser:
                 node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+            # known before its fields, as in GPAC's loader: a USE inside the node's own
+            # subtree is that node (a cyclic graph, suite: bifs-misc-cyclic-graph)
+            self.defined[name] = node
+            self.scope.add(name)
         self.nodes += 1
         if self.nodes > self.limits.max_nodes:
             raise self.limit("max_nodes", self.nodes, "nodes", t)
         self.depth += 1
         if self.depth > self.limits.max_depth:
             raise self.limit("max_depth", self.depth, "nodes nested deeper than max_depth", t)
-        self.expect_punct("{", f"after node type {t.text}")
-        while True:
+        # MP4Box reads a node type without '{' as the node with all fields default (suite:
+        # bifs-3D-positioning-gravity, "USE B Shape ]")
+        braced = self.peek().kind == "punct" and self.peek().text == "{"
+        if braced:
+            self.next()
+        while braced:
             ft = self.peek()
             if ft.kind == "punct" and ft.text == "}":
                 self.next()
@@ -895,9 +918,26 @@ class _Parser:
                 raise self.error(f"field {fd.name} of {t.text} given twice", ft)
             node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
         self.depth -= 1
-        if name_tok is not None:
-            self.defined[name_tok.text] = node
-            self.scope.add(name_tok.text)
+        return node
+
+    def forward_use(self, name_tok: _Tok) -> Node:
+        """``USE name`` before ``DEF name``: GPAC's loader accepts it (a placeholder node that
+        the DEF later replaces everywhere), so the USE is the node DEF'd further on, of the type
+        named there (suite: bifs-keynavigator, ``right USE KN2`` before ``DEF KN2``)."""
+        name = name_tok.text
+        later = [typ for pos, typ in self.def_types.get(name, ()) if pos > name_tok.pos]
+        if self.proto_stack or not later or name not in self.node_ids:
+            raise self.error(f"USE of undefined name {name!r}; expected a name DEF'd before",
+                             name_tok)
+        proto = self.protos.get(later[0])
+        if proto is None and not nt.is_known_node(later[0]):
+            raise self.error(f"USE {name}: its DEF names an unknown node type {later[0]!r}",
+                             name_tok)
+        node = Node(later[0], proto=proto)
+        node.node_id = self.node_ids[name]
+        m = _AUTO_NODE.match(name)
+        node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+        self.forward[name] = node
         return node
 
     # references
@@ -1037,6 +1077,9 @@ class _Parser:
             first_root_tok = first_root_tok or t
             roots.append(self.node(None, "the scene"))
         self.parse_deferred_buffers()
+        for name in self.forward:       # the DEF after the USE was not read as predicted
+            raise self.error(f"USE of {name!r} before its DEF, which does not define a "
+                             f"{self.forward[name].type} where the text said", self.scan(0))
         top_routes = self.pending_routes + top_routes
         self.pending_routes = []
         root = None

@@ -220,8 +220,13 @@ def _has_def_names(stream: BifsStream) -> bool:
     import re
     auto = re.compile(r"N\d+\Z")
 
+    seen: set[int] = set()          # each node once: a USE may sit inside its own DEF (cycle)
+
     def named(v) -> bool:
         if isinstance(v, Node):
+            if id(v) in seen:
+                return False
+            seen.add(id(v))
             if v.name and not auto.match(v.name):
                 return True
             return any(named(x) for x in v.fields.values())

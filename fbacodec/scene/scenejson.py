@@ -331,6 +331,13 @@ class _In:
             if n.node_id is None:
                 raise self.err(path, "a DEF name needs an \"id\"")
             self.def_name(n.name, f"{path}.DEF")
+        # known before its fields: a USE in its own subtree is the node itself (a cyclic graph,
+        # as BT and GPAC allow)
+        if n.node_id is not None:
+            self.by_id[n.node_id] = n
+            self.types[n.node_id] = t
+            if n.name:
+                self.by_name[n.name] = n
         nd = nt.node_def(t)
         if "script_fields" in d:
             nd = self.script_fields(n, d["script_fields"], f"{path}.script_fields")
@@ -342,11 +349,6 @@ class _In:
             fd = nd.field(k)
             n.fields[k] = self.value(fd.type, fv, fp, fd.ndt)
         self.depth -= 1
-        if n.node_id is not None:
-            self.by_id[n.node_id] = n
-            self.types[n.node_id] = t
-            if n.name:
-                self.by_name[n.name] = n
         return n
 
     def script_fields(self, n: Node, decls: Any, path: str):

@@ -186,3 +186,72 @@ def test_mp4box_route_numbering():
 def test_suite_scenes_with_mp4box_route_numbering(name):
     doc, ref = suite_scene(name)
     assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- GPAC's loader: forward USE, a USE inside its own DEF, a node type without braces --------
+
+def test_forward_use_is_the_node_defined_later():
+    doc = read_bt("OrderedGroup { children [ DEF A Switch { choice [ USE B ] } "
+                  "DEF B Transform2D { translation 1 2 } ] }")
+    a, b = doc.stream.access_units[0].commands[0].root.fields["children"]
+    assert a.fields["choice"][0] is b and b.fields["translation"] == (1.0, 2.0)
+    assert b.node_id == doc.names["B"]
+
+
+def test_forward_use_takes_its_mp4box_id_at_the_use():
+    text = ("OrderedGroup { children [ DEF N1 Switch { choice [ USE Late ] } "
+            "DEF Early Transform2D {} DEF Late Transform2D {} ] }")
+    # MP4Box: N1 -> 2, Late (at the USE) -> 3, Early -> 4; the default reading numbers DEFs
+    assert read_bt(text, mp4box=True).names == {"N1": 2, "Late": 3, "Early": 4}
+    assert read_bt(text).names == {"N1": 2, "Early": 1, "Late": 3}
+
+
+def test_forward_use_errors():
+    import re as _re
+    from fbacodec.errors import ParseError
+    for bad, why in [("OrderedGroup { children [ USE X ] }", "USE of undefined name 'X'"),
+                     ("OrderedGroup { children [ Switch { choice [ USE X ] } "
+                      "DEF X Material2D {} ] }", "not valid"),
+                     ("DEF X OrderedGroup { children [ ] }\nAT 10 { REPLACE X.children BY "
+                      "[ USE Y ] }", "USE of undefined name 'Y'")]:
+        with pytest.raises(ParseError, match=_re.escape(why)):
+            read_bt(bad)
+
+
+CYCLE = """OrderedGroup { children [ DEF TR Transform2D { children [
+  Shape { geometry Circle { radius 60 } }
+  Transform2D { scale 0.9 0.9 children [ USE TR ] } ] } ] }"""
+
+
+def test_use_inside_its_own_def_is_a_cycle_that_round_trips():
+    from fbacodec.bifs.codec import decode_stream
+    from fbacodec.scene.scenejson import scene_from_json, scene_to_json
+    doc = read_bt(CYCLE)
+    tr = doc.stream.access_units[0].commands[0].root.fields["children"][0]
+    assert tr.fields["children"][1].fields["children"][0] is tr
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")         # TR's name is not transmitted
+        enc = encode_scene(doc.stream, doc.config)
+    back = decode_stream(enc)
+    tr2 = back.access_units[0].commands[0].root.fields["children"][0]
+    assert tr2.fields["children"][1].fields["children"][0] is tr2
+    assert encode_scene(back, back.config).samples[0].data == enc.samples[0].data
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        js, _ = scene_from_json(scene_to_json(back))
+        assert encode_scene(js, js.config).samples[0].data == enc.samples[0].data
+
+
+def test_node_type_without_braces_is_an_empty_node():
+    doc = read_bt("OrderedGroup { children [ DEF B Shape { geometry Box {} } "
+                  "Transform { children [ USE B Shape ] } ] }")
+    t = doc.stream.access_units[0].commands[0].root.fields["children"][1]
+    use, empty = t.fields["children"]
+    assert use.fields and empty.type == "Shape" and empty.fields == {}
+
+
+@pytest.mark.parametrize("name", ["bifs-keynavigator", "bifs-misc-cyclic-graph",
+                                  "bifs-3D-positioning-gravity"])
+def test_suite_scenes_gpac_loader_constructs(name):
+    doc, ref = suite_scene(name)
+    assert_same_bytes(encode_like_mp4box(doc), ref)

@@ -177,8 +177,8 @@ def test_mp4box_route_numbering():
     ids = [getattr(c, "route", None) and c.route.route_id
            for au in doc.stream.access_units[1:] for c in au.commands]
     assert ids == [4, 5, 6, None, 4]
-    # the default reading (GPAC's dumps) keeps numbering in text order
-    assert read_bt(ROUTE_SCENE).route_names == {"First": 1, "R3": 2, "Other": 3, "R4": 4}
+    # the default reading (GPAC's dumps): R<k> is ID k+1, other names the free IDs in order
+    assert read_bt(ROUTE_SCENE).route_names == {"First": 1, "R3": 4, "Other": 2, "R4": 5}
 
 
 @pytest.mark.parametrize("name", ["bifs-command-animated-osmo4logo", "bifs-command-delete-route",

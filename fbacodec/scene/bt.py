@@ -372,6 +372,11 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
+            if pos and text[pos - 1] not in _TOKEN_BOUNDARY:
+                # a quote glued to a word ('x.mp4"'): GPAC reads on to the end of the line
+                # with quotes only toggling (_gpac_word), not to a closing quote
+                value, end = _gpac_word(text, pos)
+                return _Tok("str", value, pos, end)
             m = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
@@ -432,6 +437,9 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
+                if i and text[i - 1] not in _TOKEN_BOUNDARY:   # inside a GPAC word (below)
+                    pos = _gpac_word(text, i)[1]
+                    continue
                 sm = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
@@ -1177,16 +1185,14 @@ class _Parser:
         self.next()
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
-            a, b, c = self.peek(), self.peek(1), self.peek(2)
-            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
-                    and not c.text and a.end == b.pos and b.end == c.pos:
-                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
-                # empty strings
-                self.next()
-                self.next()
-                self.next()
-                w = b.text
-                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
+            a = self.peek()
+            if a.kind == "str" and a.end < self.n and self.text[a.end] not in _TOKEN_BOUNDARY:
+                # GPAC writes (and reads) ""od:20"" / ""lib.bt#NAME"": one word in which
+                # quotes only toggle quoting (_gpac_word)
+                w, end = _gpac_word(self.text, a.pos)
+                self.buf.clear()
+                self.pos = end
+                proto.extern_urls = [ODUrl(self._od_id(a, w[3:], "EXTERNPROTO url", True))
                                      if w[:3].lower() == "od:" else w]
             else:
                 proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
@@ -1452,8 +1458,12 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
+            # MP4Box's loader reads the PROTOs the new scene declares before its root
+            protos = []
+            while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
+                protos.append(self.proto_declaration())
             root = self.sf_node("SFTopNode", "REPLACE SCENE")
-            cmds.append(SceneReplace(root, []))
+            cmds.append(SceneReplace(root, [], False, protos))
             return
         if self.is_word("ROUTE"):
             self.next()
@@ -1552,6 +1562,14 @@ class _Parser:
         if t.kind == "num":
             self.next()
             return self.int_text(t) if _INT.match(t.text) else float(t.text)
+        if t.kind == "str" and t.end < self.n and self.text[t.end] not in _TOKEN_BOUNDARY:
+            # a string glued to more text ('""http://x.mp4"', suite:
+            # bifs-timeline-mediacontrol-http): MP4Box reads a descriptor value as one word
+            # in which quotes only toggle quoting, up to a blank or the end of the line
+            value, end = _gpac_word(self.text, t.pos)
+            self.buf.clear()
+            self.pos = end
+            return value
         if t.kind == "str":
             self.next()
             return t.text
@@ -1574,6 +1592,27 @@ class _Parser:
             self.next()
             return t.text
         raise self.expected(f"a value for {key}")
+
+
+def _gpac_word(text: str, pos: int) -> tuple[str, int]:
+    """(value, end) of the word at ``pos`` as GPAC's BT loader reads descriptor values and
+    keywords: a quote toggles quoting and is dropped; outside quotes a blank, ``{ } [ ] ,``
+    ends the word; the end of the line always does."""
+    out = []
+    quoted = False
+    i, n = pos, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\r\n":
+            break
+        if c == '"':
+            quoted = not quoted
+        elif not quoted and c in " \t{}[],":
+            break
+        else:
+            out.append(c)
+        i += 1
+    return "".join(out), i
 
 
 def _vectors(a: np.ndarray) -> list[tuple]:

@@ -15,8 +15,8 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {SUITE}")
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
-MIN_DECODED = 184
-MIN_ENCODED = 180
+MIN_DECODED = 185
+MIN_ENCODED = 189
 
 
 def _report():

@@ -255,3 +255,59 @@ def test_node_type_without_braces_is_an_empty_node():
 def test_suite_scenes_gpac_loader_constructs(name):
     doc, ref = suite_scene(name)
     assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- GPAC words: quotes glued to text only toggle quoting, to the end of the line -------------
+
+def test_glued_quotes_in_descriptors_and_od_commands():
+    with pytest.warns(Warning, match="OD stream"):
+        doc = _glued()
+    assert doc.iod["URLString"] == "http://host/a.mp4"
+    [au] = doc.stream.access_units               # the OD command is skipped, AU 0 stays one
+    assert len(au.commands) == 1
+
+
+def _glued():
+    return read_bt('InitialObjectDescriptor {\n objectDescriptorID 1\n'
+                   ' URLString ""http://host/a.mp4"\n}\n'
+                   'OrderedGroup { children [] }\n'
+                   'AT 0 { UPDATE OD [ ObjectDescriptor { objectDescriptorID 8\n'
+                   '  URLstring ""http://host/b.mp4"\n } ] }\n')
+
+
+def test_externproto_url_as_one_gpac_word():
+    doc = read_bt('EXTERNPROTO Geo [ exposedField SFFloat w 1 ] ""lib.bt#GEOMETRY_PROTO""\n'
+                  'EXTERNPROTO Od [ ] ""od:20""\n'
+                  'OrderedGroup { children [ Shape { geometry Geo { w 2 } } ] }')
+    geo, od = doc.stream.access_units[0].commands[0].protos
+    assert geo.extern_urls == ["lib.bt#GEOMETRY_PROTO"]
+    assert od.extern_urls[0].od_id == 20
+
+
+def test_suite_mediacontrol_http_bytes():
+    doc, ref = suite_scene("bifs-timeline-mediacontrol-http")
+    assert_same_bytes(encode_like_mp4box(doc), ref)
+
+
+# --- REPLACE SCENE BY may declare PROTOs before the new root ---------------------------------
+
+def test_replace_scene_with_protos_round_trips():
+    from fbacodec.bifs.codec import decode_stream
+    doc = read_bt("OrderedGroup { children [] }\nAT 500 { REPLACE SCENE BY "
+                  "PROTO Box2 [ exposedField SFVec2f size 10 10 ] { Rectangle { size IS size } }"
+                  "\n OrderedGroup { children [ Shape { geometry Box2 { size 3 4 } } ] } }")
+    cmd = doc.stream.access_units[1].commands[0]
+    assert [p.name for p in cmd.protos] == ["Box2"]
+    shape = cmd.root.fields["children"][0]
+    assert shape.fields["geometry"].proto is cmd.protos[0]
+    enc = encode_scene(doc.stream, doc.config)
+    assert enc.oti == 2                         # a PROTO: BIFSv2Config
+    back = decode_stream(enc)
+    cmd2 = back.access_units[1].commands[0]
+    [proto] = cmd2.protos                       # names are not transmitted: _field0
+    assert [(f.type, f.event, f.default) for f in proto.fields] == [
+        ("SFVec2f", "exposedField", (10.0, 10.0))]
+    geo = cmd2.root.fields["children"][0].fields["geometry"]
+    assert geo.proto is proto and list(geo.fields.values()) == [(3.0, 4.0)]
+    assert [s.data for s in encode_scene(back, back.config).samples] == \
+        [s.data for s in enc.samples]

@@ -42,8 +42,8 @@ from ..fileio import write_outputs
 from .stats import bifs_stats
 
 __all__ = ["SCENE_EXTENSIONS", "Scene", "scene_kind", "load_scene", "parse_scene",
-           "encode_scene", "mp4box_config", "scene_output_files", "save_scene", "scene_stats", "stats_of_bytes",
-           "raw_stream", "read_bifs_stream", "write_bifs_stream"]
+           "encode_scene", "mp4box_config", "scene_output_files", "save_scene", "scene_stats",
+           "stats_of_bytes", "raw_stream", "read_bifs_stream", "write_bifs_stream"]
 
 #: extension -> kind (the CLI's kind names)
 SCENE_EXTENSIONS = {".bt": "bt", ".wrl": "bt", ".json": "scene", ".bifs": "bifs",

@@ -78,16 +78,23 @@ class BifsStats:
 class _Accounting:
     """A stack of open parts; every bit between push and pop not claimed by a nested part is
     charged to the part."""
-    __slots__ = ("stats", "stack")
+    __slots__ = ("stats", "stack", "end")
 
-    def __init__(self, stats: BifsStats):
+    def __init__(self, stats: BifsStats, end: int | None = None):
         self.stats = stats
         self.stack: list = []
+        # the AU's length in bits: GPAC's end-of-AU reading (gpac_list_guard) may read zeros
+        # past it, bits the AU does not have, so no part is charged for them
+        self.end = end
 
     def push(self, kind: str, key, pos: int):
+        if self.end is not None and pos > self.end:
+            pos = self.end
         self.stack.append([kind, key, pos, 0])
 
     def pop(self, pos: int):
+        if self.end is not None and pos > self.end:
+            pos = self.end
         kind, key, start, child = self.stack.pop()
         total = pos - start
         own = total - child
@@ -249,11 +256,11 @@ class CodingState:
         if self._acc is not None:
             self._acc.pop(pos)
 
-    def _begin_au(self):
+    def _begin_au(self, end_bits: int | None = None):
         self.active_qp = self.global_qp
         self._qp14_reset()
         if self.stats is not None:
-            self._acc = _Accounting(self.stats)
+            self._acc = _Accounting(self.stats, end_bits)
 
     def _end_au(self, total_bits: int, payload_bits: int):
         if self.stats is not None:

@@ -64,7 +64,7 @@ class BifsDecoder:
             r = BitReader(data, what=f"BIFS AU @{time}")
         self._r = r
         s = self.s
-        s._begin_au()
+        s._begin_au(8 * len(data))
         au = AccessUnit(time=time)
         self._pending_buffers = []
         try:

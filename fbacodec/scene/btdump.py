@@ -25,7 +25,8 @@ from .model import (IS, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer, P
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
                     SceneReplace)
 
-from .bt import (_AUTO_NODE, _AUTO_ROUTE, _FAST_MF, _NAME, _RESERVED, BtDocument, _node_def,
+from .bt import (_AUTO_NODE, _AUTO_ROUTE, _FAST_MF, _NAME, _RESERVED, _TOKEN_BOUNDARY,
+                 BtDocument, _node_def,
                  _scene_es, auto_name)
 
 __all__ = ["write_bt", "sf_text", "mf_text", "config_iod"]
@@ -273,7 +274,8 @@ def sf_text(ftype: str, v: Any) -> str:
     if ftype == "SFTime":
         # exact; an integral time without ".0", as MP4Box prints it
         v = float(v)
-        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
+        return str(int(v)) if v.is_integer() and 0 < abs(v) < 1e15 or v == 0 and \
+            str(v) == "0.0" else repr(v)                # (-0.0 keeps its sign)
     if ftype in nt.NCOMP:
         return " ".join(format_float32(x) for x in v)
     if ftype in ("SFString", "SFScript"):
@@ -407,7 +409,10 @@ def _extern_urls_text(urls: list) -> str:
         u = urls[0]
         if isinstance(u, ODUrl):
             return f'"od:{u.od_id}"'
-        if u and not any(ch in u for ch in ' \t\r\n"\\') and u[:3].lower() != "od:":
+        # (the reader takes that form as one GPAC word: it must not start at a token boundary,
+        # and a blank, quote, bracket, brace or comma would end or change it)
+        if u and u[0] not in _TOKEN_BOUNDARY and u[:3].lower() != "od:" \
+                and not any(ch in u for ch in ' \t\r\n\f\v"{}[],'):
             return f'""{u}""'
     return mf_text("SFURL", urls)
 

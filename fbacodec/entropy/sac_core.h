@@ -1,8 +1,8 @@
 /* The 16-bit adaptive arithmetic coder of fbacodec.entropy.sac, in C.
  *
- * Bit for bit the algorithm of sac.py (the reference): the same frequency model (Fenwick tree,
- * exact rescale at MAX_FREQUENCY), the same coding step and the same zero-run stuffing.  Errors
- * are not described here: a failing call sets `err` and the Python glue falls back to the pure
+ * Bit for bit the algorithm of sac.py (the reference): the same frequency model (exact rescale
+ * at MAX_FREQUENCY; counts kept cumulatively or in a Fenwick tree, see sac_model), the same
+ * coding step and the same zero-run stuffing.  Errors are not described here: a failing call sets `err` and the Python glue falls back to the pure
  * implementation, which raises the positioned error (so messages exist once, in Python).
  *
  * Header-only (static functions) so that each extension module that codes symbols compiles its
@@ -14,6 +14,9 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #define SAC_TOP 65535
 #define SAC_Q1 16384
@@ -32,11 +35,25 @@
 
 /* -- model ------------------------------------------------------------------------------ */
 
+/* Two layouts of the counts once a model has adapted (both give the same intervals):
+ *  - small alphabets (n <= SAC_CUM_MAX, every FAP/BAP inter model): `cum`, the cumulative
+ *    counts cum[i] = freq[0] + ... + freq[i-1] as 16-bit integers (the total never exceeds
+ *    16383), padded to a multiple of 16 entries that are above any target (SAC_CUM_PAD, raised
+ *    with the real entries: at most 16383 updates separate two rescales, so they stay below
+ *    32768).  The search counts the entries <= the target and the update adds 1 to the entries
+ *    above the symbol: 8-lane SIMD compares and adds over a few cache lines (SSE2, else plain
+ *    loops), instead of the tree's chain of dependent loads;
+ *  - larger ones: `tree`, a 1-based Fenwick tree (O(log n) search and update). */
+#define SAC_CUM_MAX 512
+#define SAC_CUM_PAD 16384
+
 typedef struct {
     int32_t n, size, top, total;
     int uniform, adaptive;
     int32_t *freq;     /* n entries, NULL while uniform */
-    int32_t *tree;     /* size + 1 entries (1-based Fenwick tree) */
+    int32_t *tree;     /* size + 1 entries (1-based Fenwick tree); NULL in the cum layout */
+    int16_t *cum;      /* npad entries (cum layout), else NULL */
+    int32_t npad;
 } sac_model;
 
 static int sac_model_init(sac_model *m, int32_t n, int adaptive)
@@ -51,6 +68,8 @@ static int sac_model_init(sac_model *m, int32_t n, int adaptive)
     m->adaptive = adaptive;
     m->freq = NULL;
     m->tree = NULL;
+    m->cum = NULL;
+    m->npad = (n + 15) & ~15;
     return n >= 1 ? 0 : -1;
 }
 
@@ -58,8 +77,10 @@ static void sac_model_free(sac_model *m)
 {
     free(m->freq);
     free(m->tree);
+    free(m->cum);
     m->freq = NULL;
     m->tree = NULL;
+    m->cum = NULL;
 }
 
 static void sac_model_reset(sac_model *m)
@@ -69,16 +90,32 @@ static void sac_model_reset(sac_model *m)
     m->uniform = 1;
 }
 
+static inline int sac_model_cum_layout(const sac_model *m)
+{
+    return m->n <= SAC_CUM_MAX;
+}
+
 static int sac_model_materialise(sac_model *m)
 {
     int32_t n = m->n, size = m->size, i;
     m->freq = (int32_t *)malloc(sizeof(int32_t) * (size_t)n);
+    if (!m->freq) return -1;
+    for (i = 0; i < n; i++) m->freq[i] = 1;
+    if (sac_model_cum_layout(m)) {
+        m->cum = (int16_t *)malloc(sizeof(int16_t) * (size_t)m->npad);
+        if (!m->cum) {
+            sac_model_free(m);
+            return -1;
+        }
+        for (i = 0; i < m->npad; i++) m->cum[i] = (int16_t)(i < n ? i : SAC_CUM_PAD);
+        m->uniform = 0;
+        return 0;
+    }
     m->tree = (int32_t *)malloc(sizeof(int32_t) * (size_t)(size + 1));
-    if (!m->freq || !m->tree) {
+    if (!m->tree) {
         sac_model_free(m);
         return -1;
     }
-    for (i = 0; i < n; i++) m->freq[i] = 1;
     m->tree[0] = 0;
     for (i = 1; i <= size; i++) {
         /* tree[i] covers (i - lowbit(i), i]: count the real symbols among them */
@@ -93,6 +130,16 @@ static int sac_model_materialise(sac_model *m)
 static void sac_model_rescale(sac_model *m)
 {
     int32_t n = m->n, size = m->size, i, total = 0;
+    if (m->cum) {
+        for (i = 0; i < n; i++) {
+            m->cum[i] = (int16_t)total;
+            m->freq[i] = (m->freq[i] + 1) >> 1;
+            total += m->freq[i];
+        }
+        for (; i < m->npad; i++) m->cum[i] = SAC_CUM_PAD;
+        m->total = total;
+        return;
+    }
     for (i = 0; i < n; i++) {
         m->freq[i] = (m->freq[i] + 1) >> 1;
         total += m->freq[i];
@@ -114,6 +161,31 @@ static inline int sac_model_update(sac_model *m, int32_t s)
     if (m->total == SAC_MAX_FREQUENCY) sac_model_rescale(m);
     m->freq[s] += 1;
     m->total += 1;
+    if (m->cum) {
+        /* cum[i] += 1 for every entry i > s (the padding too, see SAC_CUM_PAD) */
+        int16_t *c = m->cum;
+        int32_t np = m->npad;
+        i = (s + 1) & ~7;
+#if defined(__SSE2__)
+        {
+            /* the block holding s + 1: only its lanes above s (lane > s - i) */
+            const __m128i lane = _mm_set_epi16(7, 6, 5, 4, 3, 2, 1, 0);
+            const __m128i one = _mm_set1_epi16(1);
+            if (i < np) {
+                __m128i v = _mm_loadu_si128((const __m128i *)(c + i));
+                __m128i above = _mm_cmpgt_epi16(lane, _mm_set1_epi16((int16_t)(s - i)));
+                _mm_storeu_si128((__m128i *)(c + i), _mm_sub_epi16(v, above));
+            }
+            for (i += 8; i < np; i += 8) {
+                __m128i w = _mm_loadu_si128((const __m128i *)(c + i));
+                _mm_storeu_si128((__m128i *)(c + i), _mm_add_epi16(w, one));
+            }
+        }
+#else
+        for (i = s + 1; i < np; i++) c[i] = (int16_t)(c[i] + 1);
+#endif
+        return 0;
+    }
     size = m->size;
     for (i = s + 1; i <= size; i += i & -i) m->tree[i] += 1;
     return 0;
@@ -125,6 +197,9 @@ static inline void sac_model_interval(const sac_model *m, int32_t s, int64_t *cl
     if (m->uniform) {
         *chi = m->n - s;
         *clo = *chi - 1;
+    } else if (m->cum) {
+        *chi = m->total - m->cum[s];
+        *clo = *chi - m->freq[s];
     } else {
         int64_t a = 0;
         int32_t i = s;
@@ -134,6 +209,45 @@ static inline void sac_model_interval(const sac_model *m, int32_t s, int64_t *cl
         }
         *chi = m->total - a;
         *clo = *chi - m->freq[s];
+    }
+}
+
+/* The symbol s with cum[s] <= u < cum[s + 1] of an adapted model, and cum[s] */
+static inline int32_t sac_model_find(const sac_model *m, int64_t u, int64_t *below)
+{
+    if (m->cum) {
+        /* count the entries <= u (entry 0 is 0, so the count is >= 1); the padding (0x7fff)
+         * never counts.  A sum of comparisons: no branch, vectorised */
+        const int16_t *c = m->cum;
+        int32_t np = m->npad, i, cnt = 0;
+#if defined(__SSE2__)
+        __m128i uv = _mm_set1_epi16((int16_t)u), acc = _mm_setzero_si128();
+        for (i = 0; i < np; i += 8)      /* -1 per entry > u */
+            acc = _mm_add_epi16(acc, _mm_cmpgt_epi16(_mm_loadu_si128((const __m128i *)(c + i)),
+                                                     uv));
+        acc = _mm_madd_epi16(acc, _mm_set1_epi16(1));
+        acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0x4e));
+        acc = _mm_add_epi32(acc, _mm_shuffle_epi32(acc, 0xb1));
+        cnt = np + _mm_cvtsi128_si32(acc);
+#else
+        for (i = 0; i < np; i++) cnt += c[i] <= u;
+#endif
+        *below = c[cnt - 1];
+        return cnt - 1;
+    } else {
+        int64_t rem = u;
+        int32_t pos = 0, step = m->top;
+        const int32_t *tree = m->tree;
+        while (step) {
+            /* branch-free descent: the comparison is data-dependent (unpredictable) */
+            int32_t t = tree[pos + step];
+            int32_t take = -(int32_t)(t <= rem);
+            pos += step & take;
+            rem -= t & take;
+            step >>= 1;
+        }
+        *below = u - rem;
+        return pos;
     }
 }
 
@@ -310,19 +424,9 @@ static inline int32_t sac_decode(sac_dec *d, sac_model *m)
         chi = total - s;
         clo = chi - 1;
     } else {
-        int64_t u = total - 1 - target, rem = u;
-        int32_t pos = 0, step = m->top;
-        const int32_t *tree = m->tree;
-        while (step) {
-            /* branch-free descent: the comparison is data-dependent (unpredictable) */
-            int32_t t = tree[pos + step];
-            int32_t take = -(int32_t)(t <= rem);
-            pos += step & take;
-            rem -= t & take;
-            step >>= 1;
-        }
-        s = pos;
-        chi = total - (u - rem);
+        int64_t u = total - 1 - target, below;
+        s = sac_model_find(m, u, &below);
+        chi = total - below;
         clo = chi - m->freq[s];
     }
     if (total <= 32768) {

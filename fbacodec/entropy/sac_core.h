@@ -36,15 +36,19 @@
 /* -- model ------------------------------------------------------------------------------ */
 
 /* Two layouts of the counts once a model has adapted (both give the same intervals):
- *  - small alphabets (n <= SAC_CUM_MAX, every FAP/BAP inter model): `cum`, the cumulative
+ *  - small alphabets (n <= SAC_CUM_MAX, the FAP/BAP inter models of real streams): `cum`, the cumulative
  *    counts cum[i] = freq[0] + ... + freq[i-1] as 16-bit integers (the total never exceeds
  *    16383), padded to a multiple of 16 entries that are above any target (SAC_CUM_PAD, raised
  *    with the real entries: at most 16383 updates separate two rescales, so they stay below
  *    32768).  The search counts the entries <= the target and the update adds 1 to the entries
- *    above the symbol: 8-lane SIMD compares and adds over a few cache lines (SSE2, else plain
- *    loops), instead of the tree's chain of dependent loads;
+ *    above the symbol: 8-lane SIMD compares and adds over a few cache lines (SSE2: every
+ *    x86-64), instead of the tree's chain of dependent loads;
  *  - larger ones: `tree`, a 1-based Fenwick tree (O(log n) search and update). */
+#if defined(__SSE2__)
 #define SAC_CUM_MAX 512
+#else
+#define SAC_CUM_MAX 0      /* the plain loops (kept, tested with -U__SSE2__) lose to the tree */
+#endif
 #define SAC_CUM_PAD 16384
 
 typedef struct {
@@ -436,6 +440,36 @@ static inline int32_t sac_decode(sac_dec *d, sac_model *m)
         high = low - 1 + (width * chi) / total;
         low = low + (width * clo) / total;
     }
+#if defined(__GNUC__)
+    if (code >= low && code <= high && p + 24 <= d->end) {
+        /* All the renormalisation of this symbol at once (the loop below does one bit per
+         * pass, on unpredictable branches).  The loop first shifts out the k1 leading bits low
+         * and high share (E1/E2: low < Q2 <= high after them), then k3 times drops bit 14 while
+         * low's top bits are 01 and high's 10 (E3: which leaves low < Q2 <= high, so no E1/E2
+         * can follow).  code lies in [low, high] (tested above), so it shares those bits and
+         * takes the same steps; its k1 + k3 new bits come from the data in one read when no
+         * stuffing bit can be due among them (zero run), and no check is due. */
+        int64_t x = (low ^ high) & 0xFFFF, k1 = x ? __builtin_clz((unsigned)x) - 16 : 16;
+        int64_t l1 = (low << k1) & 0xFFFF, h1 = ((high << k1) | ((1 << k1) - 1)) & 0xFFFF;
+        int64_t y = ~(l1 & ~h1) & 0x7FFF, k3 = y ? __builtin_clz((unsigned)y) - 17 : 15;
+        int64_t k = k1 + k3;
+        if (zr + k <= SAC_ZERO_RUN_LIMIT && fetched + k < d->check_at) {
+            const uint8_t *b = d->buf + (p >> 3);
+            uint32_t w = ((uint32_t)b[0] << 16) | ((uint32_t)b[1] << 8) | b[2];
+            uint32_t bits = k ? (w >> (24 - (p & 7) - k)) & ((1u << k) - 1) : 0;
+            int64_t c1 = ((code << k1) | (bits >> k3)) & 0xFFFF;
+            int64_t m3 = (1 << k3) - 1;
+            d->p = p + k;
+            d->fetched = fetched + k;
+            d->zero_run = bits ? __builtin_ctz(bits) : zr + k;
+            d->low = (l1 & 0x8000) | ((l1 << k3) & 0x7FFF);
+            d->high = (h1 & 0x8000) | ((h1 << k3) & 0x7FFF) | m3;
+            d->code = (c1 & 0x8000) | ((c1 << k3) & 0x7FFF) | (bits & m3);
+            if (m->adaptive && sac_model_update(m, s)) d->err = SAC_ERR_MEMORY;
+            return s;
+        }
+    }
+#endif
     for (;;) {
         if (high < SAC_Q2) {
         } else if (low >= SAC_Q2) {

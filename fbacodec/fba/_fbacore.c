@@ -45,10 +45,11 @@ typedef struct {
     sac_model vem[7];
     int veready;
     int64_t ve_prev[7], ve_flags[3];
-    /* output rows */
+    /* output rows, in bytearrays that result() hands to numpy as they are (no copy) */
     int64_t *vals;        /* np per row */
     uint8_t *masks;       /* np per row */
     int64_t *ve;          /* 10 per row (face) */
+    PyObject *ba_vals, *ba_masks, *ba_ve;
     int64_t nrows, caprows;
 } part_t;
 
@@ -59,7 +60,8 @@ typedef struct {
     int have_view;
     sac_dec d;
     part_t part[2];
-    int64_t *rec;
+    int64_t *rec;         /* NCOL per plane, in ba_rec */
+    PyObject *ba_rec;
     int64_t nplanes, capplanes;
     PyObject *events;     /* paramset changes in P planes: (plane, bit, old, new) */
 } DecoderCore;
@@ -77,21 +79,29 @@ static void part_free_models(part_t *p)
     }
 }
 
+/* (re)size the bytearray *ba to nbytes; *ptr: its storage */
+static int grow(PyObject **ba, void **ptr, int64_t nbytes)
+{
+    if (!*ba) {
+        *ba = PyByteArray_FromStringAndSize(NULL, (Py_ssize_t)nbytes);
+        if (!*ba) return -1;
+    } else if (PyByteArray_Resize(*ba, (Py_ssize_t)nbytes) < 0) {
+        return -1;
+    }
+    *ptr = PyByteArray_AS_STRING(*ba);
+    return 0;
+}
+
 static int part_row(part_t *p)
 {
     if (p->nrows == p->caprows) {
         int64_t cap = p->caprows ? 2 * p->caprows : 256;
-        int64_t *v = (int64_t *)realloc(p->vals, sizeof(int64_t) * (size_t)(cap * p->np));
-        uint8_t *m;
-        int64_t *e;
-        if (!v) return -1;
-        p->vals = v;
-        m = (uint8_t *)realloc(p->masks, (size_t)(cap * p->np));
-        if (!m) return -1;
-        p->masks = m;
-        e = (int64_t *)realloc(p->ve, sizeof(int64_t) * (size_t)(cap * 10));
-        if (!e) return -1;
-        p->ve = e;
+        if (grow(&p->ba_vals, (void **)&p->vals, 8 * cap * p->np) ||
+            grow(&p->ba_masks, (void **)&p->masks, cap * p->np) ||
+            grow(&p->ba_ve, (void **)&p->ve, 8 * cap * 10)) {
+            PyErr_Clear();     /* the caller reports SAC_ERR_MEMORY: the pure path re-runs */
+            return -1;
+        }
         p->caprows = cap;
     }
     return 0;
@@ -102,11 +112,11 @@ static void DecoderCore_dealloc(DecoderCore *self)
     int w;
     for (w = 0; w < 2; w++) {
         part_free_models(&self->part[w]);
-        free(self->part[w].vals);
-        free(self->part[w].masks);
-        free(self->part[w].ve);
+        Py_XDECREF(self->part[w].ba_vals);
+        Py_XDECREF(self->part[w].ba_masks);
+        Py_XDECREF(self->part[w].ba_ve);
     }
-    free(self->rec);
+    Py_XDECREF(self->ba_rec);
     sac_dec_free(&self->d);
     if (self->have_view) PyBuffer_Release(&self->view);
     Py_XDECREF(self->data);
@@ -145,9 +155,7 @@ static int64_t *new_plane(DecoderCore *self)
     int64_t *r;
     if (self->nplanes == self->capplanes) {
         int64_t cap = self->capplanes ? 2 * self->capplanes : 1024;
-        int64_t *n = (int64_t *)realloc(self->rec, sizeof(int64_t) * (size_t)(cap * NCOL));
-        if (!n) return NULL;
-        self->rec = n;
+        if (grow(&self->ba_rec, (void **)&self->rec, 8 * cap * NCOL)) return NULL;
         self->capplanes = cap;
     }
     r = self->rec + self->nplanes * NCOL;
@@ -525,22 +533,43 @@ static PyObject *bytes_of(const void *p, int64_t n)
     return PyBytes_FromStringAndSize(n ? (const char *)p : "", (Py_ssize_t)n);
 }
 
-/* writable (numpy.frombuffer of a bytearray is a writable array) */
-static PyObject *bytearray_of(const void *p, int64_t n)
+/* the bytearray *ba cut to nbytes (an empty one if never made), handed over: *ba is NULL */
+static PyObject *take(PyObject **ba, int64_t nbytes)
 {
-    return PyByteArray_FromStringAndSize(n ? (const char *)p : "", (Py_ssize_t)n);
+    void *ptr;
+    PyObject *out;
+    if (grow(ba, &ptr, nbytes)) return NULL;
+    out = *ba;
+    *ba = NULL;
+    return out;
 }
 
-/* result() -> (records, NCOL, face vals, face masks, face ve, body vals, body masks, events) */
+/* result() -> (records, NCOL, face vals, face masks, face ve, body vals, body masks, events):
+ * bytearrays (writable for numpy.frombuffer), cut to their length; called once, at the end */
 static PyObject *DecoderCore_result(DecoderCore *self, PyObject *noargs)
 {
     part_t *f = &self->part[0], *b = &self->part[1];
-    return Py_BuildValue("(NiNNNNNO)", bytes_of(self->rec, self->nplanes * NCOL * 8), NCOL,
-                         bytearray_of(f->vals, f->nrows * f->np * 8),
-                         bytearray_of(f->masks, f->nrows * f->np),
-                         bytearray_of(f->ve, f->nrows * 10 * 8),
-                         bytearray_of(b->vals, b->nrows * b->np * 8),
-                         bytearray_of(b->masks, b->nrows * b->np), self->events);
+    PyObject *r = take(&self->ba_rec, self->nplanes * NCOL * 8);
+    PyObject *fv = r ? take(&f->ba_vals, f->nrows * f->np * 8) : NULL;
+    PyObject *fm = fv ? take(&f->ba_masks, f->nrows * f->np) : NULL;
+    PyObject *fe = fm ? take(&f->ba_ve, f->nrows * 10 * 8) : NULL;
+    PyObject *bv = fe ? take(&b->ba_vals, b->nrows * b->np * 8) : NULL;
+    PyObject *bm = bv ? take(&b->ba_masks, b->nrows * b->np) : NULL;
+    if (!bm) {
+        Py_XDECREF(r);
+        Py_XDECREF(fv);
+        Py_XDECREF(fm);
+        Py_XDECREF(fe);
+        Py_XDECREF(bv);
+        return NULL;
+    }
+    /* the rows are the caller's now: anything decoded later starts new arrays */
+    self->rec = NULL;
+    self->nplanes = self->capplanes = 0;
+    f->vals = b->vals = f->ve = b->ve = NULL;
+    f->masks = b->masks = NULL;
+    f->nrows = f->caprows = b->nrows = b->caprows = 0;
+    return Py_BuildValue("(NiNNNNNO)", r, NCOL, fv, fm, fe, bv, bm, self->events);
 }
 
 static PyObject *DecoderCore_events(DecoderCore *self, PyObject *noargs)

@@ -49,7 +49,7 @@ def py_decode(data, nbits, model_of, sizes, adaptive):
 
 @st.composite
 def segments(draw):
-    sizes = draw(st.lists(st.sampled_from([1, 2, 3, 7, 29, 121, 1000, 3721]) |
+    sizes = draw(st.lists(st.sampled_from([1, 2, 3, 7, 8, 16, 17, 29, 121, 512, 513, 1000, 3721]) |
                           st.integers(1, 300), min_size=1, max_size=5))
     n = draw(st.integers(0, 3000))
     model_of = draw(st.lists(st.integers(0, len(sizes) - 1), min_size=n, max_size=n))
@@ -99,6 +99,23 @@ def test_rescale_and_stuffing_are_exercised():
     assert np.frombuffer(out, np.int32).tolist() == syms
 
 
+@pytest.mark.parametrize("n", [16, 121, 512, 513, 2000])
+def test_both_count_layouts_through_rescales(n):
+    # sac_core.h keeps a small alphabet's counts cumulatively (SIMD search and update, n <= 512)
+    # and a larger one's in a Fenwick tree: both, with symbols at the top end of the alphabet
+    # (the last SIMD block) and in the middle, through several rescales
+    rng = np.random.default_rng(n)
+    k = 4 * MAX_FREQUENCY
+    syms = np.where(rng.random(k) < 0.3, n - 1,
+                    np.clip(np.rint(rng.normal(n / 2, 3, k)), 0, n - 1)).astype(np.int32)
+    model_of = np.zeros(k, np.int32)
+    data, nbits = py_encode(syms.tolist(), model_of.tolist(), [n], True)
+    assert core().sac_encode(syms, model_of, [n], 1) == (data, nbits)
+    out, end = core().sac_decode(data, nbits, model_of, [n], 1)
+    assert (np.frombuffer(out, np.int32).tolist(), end) == py_decode(data, nbits,
+                                                                    model_of.tolist(), [n], True)
+
+
 def test_symbol_outside_the_alphabet_is_refused_like_the_reference():
     with pytest.raises(EncodeError):
         py_encode([5], [0], [3], True)
@@ -106,11 +123,11 @@ def test_symbol_outside_the_alphabet_is_refused_like_the_reference():
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.binary(min_size=0, max_size=40), st.lists(st.integers(0, 2), max_size=60),
+@given(st.binary(min_size=0, max_size=40), st.lists(st.integers(0, 3), max_size=60),
        st.booleans())
 def test_garbage_decodes_the_same_or_is_refused_where_the_reference_raises(data, model_of,
                                                                           adaptive):
-    sizes = [3, 121, 3721]
+    sizes = [3, 16, 121, 3721]
     nbits = 8 * len(data)
     try:
         ref = py_decode(data, nbits, model_of, sizes, adaptive)

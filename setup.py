@@ -1,4 +1,4 @@
-"""Build of the optional compiled core (issue 10).  Metadata lives in pyproject.toml.
+"""Build of the optional compiled core (issue 10): the FBA codec's and the .fap/.bap text passes'.  Metadata lives in pyproject.toml.
 
 The C extension is ``optional``: without a compiler (or with a failing build) pip installs the
 pure-Python package, which is the reference implementation; ``fbacodec --version`` says which
@@ -13,6 +13,12 @@ setup(
             "fbacodec.fba._fbacore",
             sources=["fbacodec/fba/_fbacore.c"],
             depends=["fbacodec/entropy/sac_core.h"],
+            extra_compile_args=["-O3"],
+            optional=True,
+        ),
+        Extension(
+            "fbacodec.formats._textcore",
+            sources=["fbacodec/formats/_textcore.c"],
             extra_compile_args=["-O3"],
             optional=True,
         ),

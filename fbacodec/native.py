@@ -13,7 +13,7 @@ import contextlib
 import importlib
 import os
 
-__all__ = ["fba_core", "implementation", "pure", "compiled_available"]
+__all__ = ["fba_core", "text_core", "implementation", "pure", "compiled_available"]
 
 _FORCED_PURE = os.environ.get("FBACODEC_PURE", "").strip() not in ("", "0")
 _forced = _FORCED_PURE
@@ -42,12 +42,22 @@ def fba_core():
     return _load("fbacodec.fba._fbacore") if m is False else m
 
 
+def text_core():
+    """The ``fbacodec.formats._textcore`` extension (the .fap/.bap text passes), or None on the
+    pure path."""
+    if _forced:
+        return None
+    m = _modules.get("fbacodec.formats._textcore", False)
+    return _load("fbacodec.formats._textcore") if m is False else m
+
+
 def implementation() -> str:
     """A line for ``fbacodec --version``."""
     if _forced:
         return "pure Python core, FBACODEC_PURE=1" if _FORCED_PURE else "pure Python core, forced"
     if compiled_available():
-        return "compiled core: C extension"
+        text = "" if text_core() is not None else " (text passes: numpy, not built)"
+        return "compiled core: C extension" + text
     return "pure Python core: the C extension is not built"
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import native
 from ..errors import FormatWarning, ParseError
 
 _LINE_SPLIT = re.compile(r"\r\n|\n|\r")
@@ -411,6 +412,15 @@ def fast_records(text: str, source: str, *, kind: str, example: str,
     # every value line ends in a sentinel token the liberal reader would refuse (|v| >= 2**62),
     # so one parse of the whole text also gives the token count of each line
     vlines = lines[2::2]
+    core = native.text_core()
+    if core is not None:
+        # the same test and parse in one C pass (formats/_textcore.c)
+        got = core.parse_int_lines("\n".join(vlines).encode("ascii", "replace"))
+        if got is None:
+            return None
+        values = np.frombuffer(got[0], dtype=np.int64)
+        counts = np.frombuffer(got[1], dtype=np.int64)
+        return _records(header, masks, group, values, counts)
     vtext = _SENTINEL_SEP.join(vlines) + _SENTINEL_SEP
     vb = vtext.encode("ascii", "replace")
     if vb.translate(None, b"0123456789+- \t\n"):
@@ -436,6 +446,12 @@ def fast_records(text: str, source: str, *, kind: str, example: str,
     values = np.delete(values, ends)
     if (np.abs(values) >= _INT64_LIMIT).any():
         return None                  # out of range (fromstring saturates): the reader says so
+    return _records(header, masks, group, values, counts)
+
+
+def _records(header, masks, group, values, counts) -> FastRecords | None:
+    """FastRecords from every value token and the token count per value line; None unless the
+    frame numbers are >= 0 and increasing."""
     offsets = np.zeros(len(counts), dtype=np.int64)
     np.cumsum(counts[:-1], out=offsets[1:])
     fn = values[offsets]
@@ -527,20 +543,39 @@ def frame_value_table(groups: np.ndarray, columns: list, table: np.ndarray):
     return table[sel], sel.sum(axis=1)
 
 
+def frame_text(groups: np.ndarray, columns: list, table: np.ndarray, mlines: list,
+               end: str) -> str:
+    """The frame records of a .fap/.bap file: per frame f its mask line ``mlines[g]`` and its
+    value line ``table[f, columns[g]]`` (g = ``groups[f]``), each line followed by ``end``.
+    One C pass when the compiled text core is on, else numpy (:func:`format_int_lines`)."""
+    core = native.text_core()
+    if core is not None:
+        colmask = np.zeros((len(columns), table.shape[1]), dtype=np.uint8)
+        for g, cols in enumerate(columns):
+            colmask[g, cols] = 1
+        return core.frame_lines(np.ascontiguousarray(table, dtype=np.int64),
+                                np.ascontiguousarray(groups, dtype=np.int64), colmask,
+                                [m.encode("ascii") for m in mlines],
+                                end.encode("ascii")).decode("ascii")
+    lines = [None] * (2 * len(groups))
+    lines[0::2] = [mlines[g] for g in groups.tolist()]
+    lines[1::2] = format_int_lines(*frame_value_table(groups, columns, table))
+    return end.join(lines) + end
+
+
 def group_rows(key: np.ndarray):
     """Distinct rows of a 2-D bool array and each row's group index, in order of first use
-    (a dict over packed bytes: numpy.unique(axis=0) sorts, and is slow)."""
-    packed = np.packbits(key, axis=1)
-    w = packed.shape[1]
-    raw = packed.tobytes()
-    seen: dict[bytes, int] = {}
-    first = []
-    groups = np.empty(len(key), dtype=np.int64)
-    for f in range(len(key)):
-        b = raw[f * w:(f + 1) * w]
-        g = seen.get(b)
-        if g is None:
-            g = seen[b] = len(first)
-            first.append(f)
-        groups[f] = g
-    return key[first], groups
+    (numpy.unique over the rows packed into fixed-width byte strings; a file usually has one
+    mask, which is tested first)."""
+    n = len(key)
+    if not n:
+        return key[:0], np.zeros(0, dtype=np.int64)
+    packed = np.ascontiguousarray(np.packbits(key, axis=1))
+    if (packed == packed[0]).all():
+        return key[:1], np.zeros(n, dtype=np.int64)
+    rows = packed.view(np.dtype((np.void, packed.shape[1]))).ravel()
+    _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    order = np.argsort(first)                  # groups numbered in order of first use
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    return key[first[order]], rank[inverse.ravel()].astype(np.int64)

@@ -29,8 +29,8 @@ from ..errors import EncodeError
 from ..fileio import read_input_bytes
 from ..tables import NUM_BAPS
 from ._asciiframes import (check_writable_frames, clean_name, decode_text, fast_records,
-                           fast_warnings, format_int_lines, format_number, frame_number,
-                           frame_value_table, group_rows, header_count_warning, parse_int,
+                           fast_warnings, format_number, frame_number,
+                           frame_text, group_rows, header_count_warning, parse_int,
                            read_frame_records, value_count_error)
 
 KNOWN_BAP_VERSIONS = ("2.1", "3.0", "3.1", "3.2")
@@ -149,7 +149,4 @@ def write_bap(track: BapTrack, dialect: str = "3.2") -> str:
                             np.asarray(track.values, dtype=np.int64)[:, :d.mask_entries]], axis=1)
     columns = [[0] + (np.flatnonzero(m) + 1).tolist() for m in uniq]
     mlines = [" ".join("1" if b else "0" for b in m) for m in uniq]
-    lines = [None] * (2 * n)
-    lines[0::2] = [mlines[g] for g in groups.tolist()]
-    lines[1::2] = format_int_lines(*frame_value_table(groups, columns, table))
-    return "".join(out) + d.newline.join(lines) + d.newline
+    return "".join(out) + frame_text(groups, columns, table, mlines, d.newline)

@@ -38,8 +38,8 @@ from ..animation import FapTrack
 from ..fileio import read_input_bytes
 from ..tables import NUM_FAPS
 from ._asciiframes import (check_writable_frames, clean_name, decode_text, fast_records,
-                           fast_warnings, format_int_lines, format_number, frame_number,
-                           frame_value_table, group_rows, header_count_warning, parse_int,
+                           fast_warnings, format_number, frame_number,
+                           frame_text, group_rows, header_count_warning, parse_int,
                            read_frame_records, value_count_error)
 
 KNOWN_FAP_VERSIONS = ("2.0", "2.1", "2.2")
@@ -239,8 +239,5 @@ def write_fap(track: FapTrack, dialect: str = "2.1") -> str:
         cols += [11 + k - 2 for k in range(2, NUM_FAPS) if m[k]]
         columns.append(cols)
         mlines.append(" ".join(["1" if b else "0" for b in m] + pad))
-    lines = [None] * (2 * n)
-    lines[0::2] = [mlines[g] for g in groups.tolist()]
-    lines[1::2] = format_int_lines(*frame_value_table(groups, columns, table))
-    out.append(end.join(lines) + end)
+    out.append(frame_text(groups, columns, table, mlines, end))
     return "".join(out)

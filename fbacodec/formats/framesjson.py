@@ -55,12 +55,13 @@ from itertools import chain
 
 import numpy as np
 
+from .. import native
 from ..animation import EXPRESSION_FIELDS, VISEME_FIELDS, Animation, BapTrack, FapTrack
 from ..errors import FormatWarning, ParseError
 from ..fileio import read_input_bytes
 from ..limits import LimitError, Limits, resolve
 from ..tables import NUM_BAPS, NUM_FAPS, bap_by_name, baps, fap_by_name, faps
-from ._asciiframes import decode_text
+from ._asciiframes import decode_text, group_rows
 
 FORMAT_NAME = "fbacodec-frames"
 FORMAT_VERSION = 1
@@ -207,6 +208,21 @@ class _Track:
                         vals.append(_sub(ctx, fr[sub], f"{path}.frames[{i0 + j}].{sub}", fields))
         self.n += len(chunk)
 
+    def take(self, got: tuple) -> None:
+        """The whole frames array as the compiled text core read it (``parse_frames``)."""
+        _end, count, numbers, rows, cols, vals, vrows, vvals, erows, evals = got
+        numbers = np.frombuffer(numbers, np.int64)
+        self.numbers.append(numbers)
+        self.rows.append(np.frombuffer(rows, np.int64))
+        self.cols.append(np.frombuffer(cols, np.int16))
+        self.vals.append(np.frombuffer(vals, np.int64))
+        self.subs = {"viseme": (np.frombuffer(vrows, np.int64),
+                                np.frombuffer(vvals, np.int64).reshape(-1, 4)),
+                     "expression": (np.frombuffer(erows, np.int64),
+                                    np.frombuffer(evals, np.int64).reshape(-1, 6))}
+        self.n = count
+        self.prev = int(numbers[-1]) if count else None
+
     def _values(self, dicts: list, i0: int) -> None:
         """The parameter objects of a chunk: vectorised when every value is a plain integer of
         a known name, else value by value (errors with their path, fractions rounded)."""
@@ -268,7 +284,7 @@ class _Track:
         for sub, width_ in (("viseme", 4), ("expression", 6)):
             arr = np.zeros((n, width_), np.int64)
             rows, vals = self.subs[sub]
-            if rows:
+            if len(rows):
                 arr[rows] = vals
                 mask[rows, 0 if sub == "viseme" else 1] = True
             subs[sub] = arr
@@ -284,6 +300,7 @@ class _Reader:
     def __init__(self, text: str, ctx: _Ctx, limits: Limits):
         self.text, self.n, self.pos = text, len(text), 0
         self.ctx, self.limits = ctx, limits
+        self.ascii = None
 
     def json_error(self, msg: str, pos: int | None = None) -> ParseError:
         pos = self.pos if pos is None else pos
@@ -380,6 +397,19 @@ class _Reader:
         return t
 
     def frames(self, t: _Track) -> None:
+        core = native.text_core()
+        if core is not None:
+            # a clean array in one C pass (formats/_textcore.c); None: anything to look at
+            if self.ascii is None:
+                self.ascii = self.text.isascii()
+            got = self.ascii and core.parse_frames(
+                self.text, self.pos, list(t.column.items()),
+                list(VISEME_FIELDS + EXPRESSION_FIELDS) if t.face else [], t.pname, t.face,
+                self.limits.max_frames)
+            if got:
+                t.take(got)
+                self.pos = got[0]
+                return
         self.pos += 1                        # '['
         if self.ws() == "]":
             self.pos += 1
@@ -509,22 +539,52 @@ def _dump(v) -> str:
     return json.dumps(v, separators=(", ", ": "), ensure_ascii=False)
 
 
-def _track_json(track, lines: list[str], rate) -> str:
+def _track_json(track, body: str, rate) -> str:
     head = [f'"name": {_dump(track.name)}']
     if _rate_json(track.frame_rate) != rate:
         head.append(f'"frame_rate": {_dump(_rate_json(track.frame_rate))}')
-    body = ",\n".join(lines)
     return ("{\n    " + ",\n    ".join(head) + ',\n    "frames": [\n' + body
-            + ("\n" if lines else "") + "    ]\n  }")
+            + ("\n" if body else "") + "    ]\n  }")
 
 
-def _frame_lines(track, face: bool) -> list[str]:
-    """One line per frame, ``      {"frame": N, "faps": {...}, ...}`` as json.dumps writes it:
-    the frames that share a mask share one %-template, filled from the arrays row by row."""
+def _template(names, m, face: bool) -> tuple[str, list[int]]:
+    """The %-template of the frames with mask ``m`` and the columns that fill it, of the table
+    [frame number, values, viseme (face), expression (face)]."""
+    cols = [k for k in range(2 if face else 0, len(m)) if m[k]]
+    params = ", ".join(f"{_dump(names[k])}: %d" for k in cols)
+    parts = ['"frame": %d', f'"{"faps" if face else "baps"}": {{{params}}}']
+    fill = [0] + [1 + k for k in cols]
+    if face and m[0]:
+        parts.append('"viseme": {' + ", ".join(f'"{f}": %d' for f in VISEME_FIELDS) + "}")
+        fill += range(1 + len(m), 5 + len(m))
+    if face and m[1]:
+        parts.append('"expression": {' + ", ".join(f'"{f}": %d' for f in EXPRESSION_FIELDS)
+                     + "}")
+        fill += range(5 + len(m), 11 + len(m))
+    return "      {" + ", ".join(parts) + "}", fill
+
+
+def _frame_body(track, face: bool) -> str:
+    """One line per frame, ``      {"frame": N, "faps": {...}, ...}`` as json.dumps writes it,
+    joined by ",\n": the frames that share a mask share one %-template, filled from the arrays
+    (by the compiled text core in one pass, else row by row)."""
     n = track.nframes
     if not n:
-        return []
+        return ""
     names = [f.name for f in faps()] if face else [b.name for b in baps()]
+    core = native.text_core()
+    if core is not None:
+        uniq, groups = group_rows(np.asarray(track.mask, dtype=bool))
+        table = [track.frame_numbers[:, None], track.values]
+        if face:
+            table += [track.viseme, track.expression]
+        table = np.ascontiguousarray(np.concatenate(table, axis=1), dtype=np.int64)
+        pieces, columns = [], []
+        for m in uniq:
+            template, fill = _template(names, m, face)
+            pieces.append([p.encode("utf-8") for p in (template + ",\n").split("%d")])
+            columns.append(fill)
+        return core.fill_templates(table, groups, pieces, columns)[:-2].decode("utf-8")
     packed = np.packbits(track.mask, axis=1)
     keys = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
     _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
@@ -535,22 +595,13 @@ def _frame_lines(track, face: bool) -> list[str]:
     for u, stop in enumerate(bounds.tolist()):
         rows = order[start:stop]
         start = stop
-        m = track.mask[first[u]]
-        cols = [k for k in range(2 if face else 0, len(m)) if m[k]]
-        params = ", ".join(f"{_dump(names[k])}: %d" for k in cols)
-        parts = ['"frame": %d', f'"{"faps" if face else "baps"}": {{{params}}}']
-        args = [track.frame_numbers[rows][:, None], track.values[rows][:, cols]]
-        if face and m[0]:
-            parts.append('"viseme": {' + ", ".join(f'"{f}": %d' for f in VISEME_FIELDS) + "}")
-            args.append(track.viseme[rows])
-        if face and m[1]:
-            parts.append('"expression": {' + ", ".join(f'"{f}": %d' for f in EXPRESSION_FIELDS)
-                         + "}")
-            args.append(track.expression[rows])
-        template = "      {" + ", ".join(parts) + "}"
-        for r, a in zip(rows.tolist(), np.concatenate(args, axis=1).tolist()):
+        template, fill = _template(names, track.mask[first[u]], face)
+        table = [track.frame_numbers[rows][:, None], track.values[rows]]
+        if face:
+            table += [track.viseme[rows], track.expression[rows]]
+        for r, a in zip(rows.tolist(), np.concatenate(table, axis=1)[:, fill].tolist()):
             lines[r] = template % tuple(a)
-    return lines
+    return ",\n".join(lines)
 
 
 def write_frames_json(animation: Animation | FapTrack | BapTrack) -> str:
@@ -566,9 +617,9 @@ def write_frames_json(animation: Animation | FapTrack | BapTrack) -> str:
     rate = _rate_json((face or body).frame_rate)
     parts = [f'"format": "{FORMAT_NAME}"', f'"version": {FORMAT_VERSION}', f'"frame_rate": {_dump(rate)}']
     if face is not None:
-        parts.append('"face": ' + _track_json(face, _frame_lines(face, True), rate))
+        parts.append('"face": ' + _track_json(face, _frame_body(face, True), rate))
     if body is not None:
-        parts.append('"body": ' + _track_json(body, _frame_lines(body, False), rate))
+        parts.append('"body": ' + _track_json(body, _frame_body(body, False), rate))
     if animation.info:
         try:
             parts.append('"info": ' + json.dumps(animation.info, ensure_ascii=False))

@@ -1,10 +1,12 @@
-"""The compiled text passes (formats/_textcore.c) against the numpy passes of
-formats/_asciiframes.py (the reference, taken on the pure path): the same records (or the same
-refusal) for any value-line text, the same .fap/.bap text for any track and dialect."""
+"""The compiled text passes (formats/_textcore.c) against the numpy / json passes of
+formats/_asciiframes.py and framesjson.py (the reference, taken on the pure path): the same
+records (or the same refusal) for any value-line text, the same .fap/.bap/frames JSON text for
+any track and dialect, the same tracks, errors and warnings for any frames JSON text."""
 
 from __future__ import annotations
 
 import os
+import re
 
 import numpy as np
 import pytest
@@ -13,8 +15,10 @@ from hypothesis import strategies as st
 
 import fbacodec.formats.bapfile as B
 import fbacodec.formats.fapfile as F
+import fbacodec.formats.framesjson as FJ
 from fbacodec import native
-from fbacodec.animation import BapTrack
+from fbacodec.animation import Animation, BapTrack
+from fbacodec.errors import FbaCodecError
 from fbacodec.formats._asciiframes import fast_records
 
 from test_formats_fast_path import ALPHABET, fap_tracks
@@ -87,3 +91,57 @@ def test_bap_text_is_the_same(n, seed, dialect):
         assert text == B.write_bap(track, dialect)
         ref = B.parse_bap(text)
     assert B.parse_bap(text).equals(ref)
+
+
+# -- frames JSON ---------------------------------------------------------------------------
+
+def json_outcome(text, pure):
+    """(tracks or error, warnings) of one frames JSON parse on one path."""
+    import warnings as w_
+    with native.pure(pure), w_.catch_warnings(record=True) as rec:
+        w_.simplefilter("always")
+        try:
+            a = FJ.parse_frames_json(text, "f")
+            res = [(t.name, t.frame_rate, [x.tolist() for x in _track_arrays(t)])
+                   if t is not None else None for t in (a.face, a.body)] + [a.info]
+        except FbaCodecError as e:
+            res = (type(e).__name__, str(e))
+    return res, [str(x.message) for x in rec]
+
+
+def _track_arrays(t):
+    if hasattr(t, "viseme"):
+        return t.frame_numbers, t.mask, t.values, t.viseme, t.expression
+    return t.frame_numbers, t.mask, t.values
+
+
+JSON_BITS = [" ", "\n", ",", "{", "}", "[", "]", ":", '"', "-", "0", "01", "1.5", "2e3", "1.0",
+             "true", "null", '"frame": 3, ', '"faps": {}, ', '"open_jaw": 5, ', '"viseme": {}, ',
+             '"viseme_blend": 7, ', '"x": 1, ', "\\u0041", "\u00e9", "9" * 20]
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fap_tracks(), st.booleans(), st.data())
+def test_frames_json_reads_the_same(track, with_body, data):
+    body = None
+    if with_body:
+        rng = np.random.default_rng(track.nframes)
+        mask = rng.random((track.nframes, 296)) < 0.05
+        body = BapTrack(track.frame_rate, track.frame_numbers, mask,
+                        rng.integers(-(2**40), 2**40, (track.nframes, 296)) * mask, "b")
+    text = FJ.write_frames_json(Animation(face=track, body=body))
+    with native.pure():
+        assert text == FJ.write_frames_json(Animation(face=track, body=body))
+    res = json_outcome(text, False)
+    assert res == json_outcome(text, True)
+    assert res[0][0][2] == [x.tolist() for x in _track_arrays(track)]
+    if data.draw(st.booleans()):                 # frame numbers left out: previous + 1
+        text = re.sub(r'"frame": \d+, ', "", text, count=data.draw(st.integers(1, 3)))
+        assert json_outcome(text, False) == json_outcome(text, True)
+    for _ in range(data.draw(st.integers(1, 3))):
+        at = data.draw(st.integers(0, len(text)))
+        if data.draw(st.booleans()):
+            text = text[:at] + text[at + 1:]
+        else:
+            text = text[:at] + data.draw(st.sampled_from(JSON_BITS)) + text[at:]
+    assert json_outcome(text, False) == json_outcome(text, True)

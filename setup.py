@@ -17,7 +17,7 @@ setup(
             optional=True,
         ),
         Extension(
-            "fbacodec.formats._textcore",
+            "fbacodec._textcore",
             sources=["fbacodec/formats/_textcore.c"],
             extra_compile_args=["-O3"],
             optional=True,

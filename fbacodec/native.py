@@ -43,12 +43,12 @@ def fba_core():
 
 
 def text_core():
-    """The ``fbacodec.formats._textcore`` extension (the .fap/.bap text passes), or None on the
+    """The ``fbacodec._textcore`` extension (the .fap/.bap text passes), or None on the
     pure path."""
     if _forced:
         return None
-    m = _modules.get("fbacodec.formats._textcore", False)
-    return _load("fbacodec.formats._textcore") if m is False else m
+    m = _modules.get("fbacodec._textcore", False)
+    return _load("fbacodec._textcore") if m is False else m
 
 
 def implementation() -> str:

@@ -45,10 +45,13 @@ from fbacodec.errors import FormatWarning  # noqa: E402
 from fbacodec.fba import decode_fba, encode_fba  # noqa: E402
 from fbacodec.formats import read_fap  # noqa: E402
 from fbacodec.formats.fapfile import write_fap  # noqa: E402
+from fbacodec.formats.framesjson import read_frames_json, write_frames_json  # noqa: E402
 
 SOURCE = ROOT.parent / "shared" / "realdata" / "fap" / "xface_anger.fap"
 FRAMES = 10800
 TARGETS = {"cli_decode_fps": 100_000, "cli_encode_fps": 50_000, "decode_fps": 250_000}
+#: seconds, at most (issue 10: "well under 0.1 s")
+TARGETS_S = {"fap_read_s": 0.1, "fap_write_s": 0.1, "json_read_s": 0.1, "json_write_s": 0.1}
 
 
 #: "cpu": seconds of CPU (user + system) of this process or of the CLI child; "wall": elapsed.
@@ -97,19 +100,52 @@ def make_stream(tmp: Path) -> tuple[Path, Path, FapTrack]:
     return fap, fba, big
 
 
-def cli(args, pure: bool, repeat: int) -> float:
+def _env(pure: bool) -> dict:
     env = dict(os.environ)
     env.pop("FBACODEC_PURE", None)
+    # as an installed package runs: with its bytecode cache (pip writes it; an environment with
+    # PYTHONDONTWRITEBYTECODE=1 would otherwise compile every module of the package at each
+    # start, ~0.2 s of noise in every CLI figure).  The warm-up run below writes the cache.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     if pure:
         env["FBACODEC_PURE"] = "1"
+    return env
+
+
+def _run_cpu(cmd, env) -> float:
+    c, t = _children_cpu(), time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
+    return (_children_cpu() - c) if CLOCK == "cpu" else (time.perf_counter() - t)
+
+
+def cli(args, pure: bool, repeat: int) -> float:
+    """Best of ``repeat`` runs of ``python -m fbacodec ARGS`` (after one warm-up run)."""
+    env = _env(pure)
     cmd = [sys.executable, "-m", "fbacodec"] + args
-    out = None
+    _run_cpu(cmd, env)
+    return min(_run_cpu(cmd, env) for _ in range(repeat))
+
+
+def cli_pair(args, fixed_args, pure: bool, repeat: int) -> tuple[float, float]:
+    """Best of ``repeat`` runs each of a command and of its fixed-cost twin (the same command on
+    a one-frame file), run alternately so that a change in the machine's load hits both."""
+    env = _env(pure)
+    cmds = [[sys.executable, "-m", "fbacodec"] + a for a in (args, fixed_args)]
+    for c in cmds:
+        _run_cpu(c, env)
+    best_ = [float("inf"), float("inf")]
     for _ in range(repeat):
-        c, t = _children_cpu(), time.perf_counter()
-        subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL)
-        dt = (_children_cpu() - c) if CLOCK == "cpu" else (time.perf_counter() - t)
-        out = dt if out is None else min(out, dt)
-    return out
+        for k, c in enumerate(cmds):
+            best_[k] = min(best_[k], _run_cpu(c, env))
+    return best_[0], best_[1]
+
+
+def python_cpu(code: str, pure: bool, repeat: int) -> float:
+    """Best of ``repeat`` runs of ``python -c CODE`` (start-up split: interpreter, imports)."""
+    env = _env(pure)
+    cmd = [sys.executable, "-c", code]
+    _run_cpu(cmd, env)
+    return min(_run_cpu(cmd, env) for _ in range(repeat))
 
 
 def sac_symbols_per_s(pure: bool, repeat: int) -> float:
@@ -170,6 +206,9 @@ def run(repeat: int, cli_repeat: int, with_bifs: bool) -> dict:
         data = fba.read_bytes()
         anim = Animation(face=big)
         text = fap.read_text()
+        js = tmp / "big.json"
+        js.write_text(write_frames_json(anim))
+        res["json_bytes"] = js.stat().st_size
         res["fba_bytes"] = len(data)
         for path, pure in (("compiled", False), ("pure", True)):
             r = {}
@@ -180,25 +219,31 @@ def run(repeat: int, cli_repeat: int, with_bifs: bool) -> dict:
                 k = repeat if not pure else max(1, repeat // 3)
                 r["decode_s"] = best(lambda: decode_fba(data), k)
                 r["encode_s"] = best(lambda: encode_fba(anim), k)
+                # text I/O of the stream's frames
+                r["fap_read_s"] = best(lambda: read_fap(fap), k)
+                r["fap_write_s"] = best(lambda: write_fap(big), k)
+                r["json_read_s"] = best(lambda: read_frames_json(js), k)
+                r["json_write_s"] = best(lambda: write_frames_json(anim), k)
             # start-up: the interpreter, the imports and everything else a command costs
             # whatever its input (the same command on a one-frame file), subtracted below
+            r["startup_python_s"] = python_cpu("pass", pure, cli_repeat)
+            r["startup_import_s"] = python_cpu("import fbacodec.cli", pure, cli_repeat)
             r["startup_s"] = cli(["--version"], pure, cli_repeat)
-            r["startup_decode_s"] = cli(["decode", str(tmp / "one.fba"), "-o",
-                                         str(tmp / "one_out.fap")], pure, cli_repeat)
-            r["startup_encode_s"] = cli(["encode", str(tmp / "one.fap"), "-o",
-                                         str(tmp / "one_out.fba")], pure, cli_repeat)
-            r["cli_decode_s"] = cli(["decode", str(fba), "-o", str(tmp / "out.fap")], pure,
-                                    cli_repeat if not pure else 1) - r["startup_decode_s"]
-            r["cli_encode_s"] = cli(["encode", str(fap), "-o", str(tmp / "out.fba")], pure,
-                                    cli_repeat if not pure else 1) - r["startup_encode_s"]
+            k = cli_repeat if not pure else max(1, cli_repeat // 3)
+            whole, r["startup_decode_s"] = cli_pair(
+                ["decode", str(fba), "-o", str(tmp / "out.fap")],
+                ["decode", str(tmp / "one.fba"), "-o", str(tmp / "one_out.fap")], pure, k)
+            r["cli_decode_s"] = whole - r["startup_decode_s"]
+            whole, r["startup_encode_s"] = cli_pair(
+                ["encode", str(fap), "-o", str(tmp / "out.fba")],
+                ["encode", str(tmp / "one.fap"), "-o", str(tmp / "one_out.fba")], pure, k)
+            r["cli_encode_s"] = whole - r["startup_encode_s"]
             r["decode_fps"] = FRAMES / r["decode_s"]
             r["encode_fps"] = FRAMES / r["encode_s"]
             r["cli_decode_fps"] = FRAMES / r["cli_decode_s"]
             r["cli_encode_fps"] = FRAMES / r["cli_encode_s"]
             r["sac_symbols_per_s"] = sac_symbols_per_s(pure, repeat)
             res[path] = r
-        res["fap_read_s"] = best(lambda: read_fap(fap), repeat)
-        res["fap_write_s"] = best(lambda: write_fap(big), repeat)
         assert (tmp / "out.fba").read_bytes() == data
         # (the CLI wrote what decode_fba gives: the quantiser's reconstruction of the source)
         assert read_fap(tmp / "out.fap").equals(decode_fba(data).animation.face)
@@ -208,6 +253,8 @@ def run(repeat: int, cli_repeat: int, with_bifs: bool) -> dict:
     c = res.get("compiled") or {}
     res["targets"] = {k: {"target": v, "got": c.get(k), "pass": bool(c) and c[k] >= v}
                       for k, v in TARGETS.items()}
+    res["targets_s"] = {k: {"target": v, "got": c.get(k), "pass": bool(c) and c[k] < v}
+                        for k, v in TARGETS_S.items()}
     return res
 
 
@@ -219,20 +266,26 @@ def table(res: dict) -> str:
              "{:,.0f}"),
             ("CLI encode .fap -> .fba (frames/s, fixed cost excluded)", "cli_encode_fps",
              "{:,.0f}"),
+            ("start-up: python -c pass (s)", "startup_python_s", "{:.3f}"),
+            ("start-up: python -c 'import fbacodec.cli' (s)", "startup_import_s", "{:.3f}"),
             ("CLI start-up: fbacodec --version (s)", "startup_s", "{:.3f}"),
             ("CLI fixed cost: decode of a 1-frame .fba (s)", "startup_decode_s", "{:.3f}"),
             ("CLI fixed cost: encode of a 1-frame .fap (s)", "startup_encode_s", "{:.3f}"),
-            ("arithmetic decoder (symbols/s)", "sac_symbols_per_s", "{:,.0f}")]
+            ("arithmetic decoder (symbols/s)", "sac_symbols_per_s", "{:,.0f}"),
+            (".fap read of the stream (s)", "fap_read_s", "{:.4f}"),
+            (".fap write of the stream (s)", "fap_write_s", "{:.4f}"),
+            ("frames JSON read of the stream (s)", "json_read_s", "{:.4f}"),
+            ("frames JSON write of the stream (s)", "json_write_s", "{:.4f}")]
     out = [f"{res['frames']:,}-frame stream ({res['source']} repeated, {res['fba_bytes']:,} bytes); "
            f"{res['clock']} time, best of several runs",
            "", f"{'':56} {'compiled':>14} {'pure':>14} {'speed-up':>9}"]
     for label, key, fmt in rows:
         cv = c.get(key)
-        ratio = (p[key] / cv if key.startswith("startup") else cv / p[key]) if cv else float("nan")
+        lower = key.startswith("startup") or key.endswith("_s")      # seconds: lower is better
+        ratio = (p[key] / cv if lower else cv / p[key]) if cv else float("nan")
         out.append(f"{label:56} {fmt.format(cv) if cv else '-':>14} {fmt.format(p[key]):>14} "
                    f"{ratio:>8.1f}x")
-    out.append(f"{'.fap read / write of the stream (s)':56} "
-               f"{res['fap_read_s']:.3f} / {res['fap_write_s']:.3f}")
+    out.append(f"(frames JSON of the stream: {res['json_bytes']:,} bytes)")
     if "bifs_decode_s" in res:
         b = res["bifs_decode_s"]
         out.append(f"{'BIFS decode synthetic_face(10000) unquant. / quant. (s)':56} "
@@ -242,13 +295,17 @@ def table(res: dict) -> str:
         got = t["got"]
         out.append(f"target {k} >= {t['target']:,}: {got:,.0f} {'PASS' if t['pass'] else 'FAIL'}"
                    if got else f"target {k}: no compiled core")
+    for k, t in res["targets_s"].items():
+        got = t["got"]
+        out.append(f"target {k} < {t['target']} s: {got:.4f} {'PASS' if t['pass'] else 'FAIL'}"
+                   if got else f"target {k}: no compiled core")
     return "\n".join(out)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--repeat", type=int, default=5, help="in-process runs (best is kept)")
-    ap.add_argument("--cli-repeat", type=int, default=5, help="CLI runs (best is kept)")
+    ap.add_argument("--repeat", type=int, default=15, help="in-process runs (best is kept)")
+    ap.add_argument("--cli-repeat", type=int, default=7, help="CLI runs (best is kept)")
     ap.add_argument("--no-bifs", action="store_true", help="skip the BIFS decode figures")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",

@@ -1,6 +1,9 @@
-/* Compiled text passes of the .fap / .bap readers and writers (fbacodec.formats._textcore).
+/* Compiled text passes of the .fap / .bap / frames JSON readers and writers (fbacodec._textcore:
+ * a top-level module, so that fbacodec --version loads it without the formats package and
+ * numpy).
  *
- * Two loops over a whole file that numpy can only do in several passes with large temporaries:
+ * Loops over a whole file that numpy or the json module do in several passes, with large
+ * temporaries or a Python object per value:
  *
  *   parse_int_lines(data)   the value lines of a clean file -> every integer and the count per
  *                           line, or None for anything the fast path of _asciiframes.py refuses

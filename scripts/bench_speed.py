@@ -281,7 +281,8 @@ def table(res: dict) -> str:
            "", f"{'':56} {'compiled':>14} {'pure':>14} {'speed-up':>9}"]
     for label, key, fmt in rows:
         cv = c.get(key)
-        lower = key.startswith("startup") or key.endswith("_s")      # seconds: lower is better
+        lower = key.startswith("startup") or key.endswith("read_s") or \
+            key.endswith("write_s")                                  # seconds: lower is better
         ratio = (p[key] / cv if lower else cv / p[key]) if cv else float("nan")
         out.append(f"{label:56} {fmt.format(cv) if cv else '-':>14} {fmt.format(p[key]):>14} "
                    f"{ratio:>8.1f}x")

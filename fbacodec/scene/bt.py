@@ -11,7 +11,8 @@ MP4Box's BT loader does.  A DEF name of GPAC's dump form ``N<k>`` takes ID k+1 (
 re-reads to the IDs of the bitstream it was dumped from); the other names take the free IDs in
 order of appearance.  A comment ``# fbacodec:ids NAME=ID ...`` (written by :func:`write_bt` only
 when text order cannot express the IDs) fixes IDs explicitly; MP4Box ignores it.  Route IDs work
-the same way with ``R<k>`` names.
+the same way with ``R<k>`` names; with ``mp4box=True`` DEF'd routes take 1, 2, ... in text order
+whatever their names, as MP4Box's loader does.
 
 Commands (``AT <time> { ... }``; ``RAP AT`` marks a random access point):
 
@@ -73,7 +74,7 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, IS, Proto, ProtoField)
+                    SceneReplace, SFImage, IS, Proto, ProtoField, SourceText)
 
 __all__ = ["BtDocument", "read_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -224,9 +225,12 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
         return out
 
     # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
-    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); GPAC's dumps name
-    # them R0, R1, ... in that same order
-    return assign(node_names, _AUTO_NODE, "node"), assign(route_names, _NO_AUTO, "route")
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1): so does mp4box=True.
+    # GPAC's dumps name the route of ID k R<k-1> whatever the order (suite:
+    # bifs-command-animated-osmo4logo_dec.bt, whose first route, ID 2, is R1): the default
+    # reading takes R<k> = ID k+1, as for nodes
+    return (assign(node_names, _AUTO_NODE, "node"),
+            assign(route_names, _NO_AUTO if mp4box else _AUTO_ROUTE, "route"))
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -256,8 +260,9 @@ _EVENT_ALIASES = {"field": "field", "exposedField": "exposedField", "eventIn": "
 
 class _Parser:
     def __init__(self, text: str, source: str, limits: Limits | None = None,
-                 mp4box: bool = False):
+                 mp4box: bool = False, gpac_strings: bool = False):
         self.mp4box = mp4box
+        self.gpac_strings = mp4box or gpac_strings     # strings as GPAC reads and dumps them
         self.source = source
         self.text = text
         self.n = len(text)
@@ -318,7 +323,7 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
-            m = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, pos)
+            m = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
             body = m.group(1)
@@ -326,7 +331,7 @@ class _Parser:
                 raise self.limit("max_string_length", len(body), "string length",
                                  _Tok("str", "", pos, pos))
             if "\\" in body:
-                body = body.replace('\\"', '"') if self.mp4box else _UNESCAPE.sub(r"\1", body)
+                body = body.replace('\\"', '"') if self.gpac_strings else _UNESCAPE.sub(r"\1", body)
             return _Tok("str", body, pos, m.end())
         m = (_NUMTOK_RE if c in "+-0123456789." else _WORD_RE).match(text, pos)
         word = m.group()
@@ -376,7 +381,7 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
-                sm = (_MP4BOX_STRING_RE if self.mp4box else _STRING_RE).match(text, i)
+                sm = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
                 pos = sm.end()
@@ -558,7 +563,7 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a script string ({what})")
             self.next()
-            return t.text
+            return SourceText(t.text, self.source, self.line_col(t.pos)[0])
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:
@@ -1584,7 +1589,7 @@ def _drop_if0(text: str) -> str:
 
 
 def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
-            mp4box: bool = False) -> BtDocument:
+            mp4box: bool = False, gpac_strings: bool = False) -> BtDocument:
     """Parse BT (or VRML97) text into a :class:`BtDocument`.  Bad input -> ParseError; an input
     beyond ``limits`` (default: :func:`fbacodec.limits.current_limits`) -> LimitError."""
     limits = resolve(limits)
@@ -1592,10 +1597,13 @@ def read_bt(text: str, source: str = "<bt>", *, limits: Limits | None = None,
         text = text[1:]
     # mp4box: read as MP4Box's loader does (its node numbering, blanks after an opening quote
     # dropped), for byte-exact encoding of sources; the default reads GPAC's dumps, N<k> =
-    # ID k+1, back to their bitstream IDs, and keeps every string as written
+    # ID k+1, back to their bitstream IDs, and keeps every string as written (VRML escapes).
+    # gpac_strings (implied by mp4box): strings as GPAC's loader reads and its dumper writes
+    # them, only a backslash before a quote an escape: a coded `\"` is dumped as `\\"` (suite:
+    # bifs-text-unicode_dec.bt), so GPAC's dumps are read with it
     if "#if" in text:
         text = _drop_if0(text)
-    p = _Parser(text, source, limits, mp4box)
+    p = _Parser(text, source, limits, mp4box, gpac_strings)
     p.vrml = text.lstrip().startswith("#VRML")
     try:
         doc = p.parse()

@@ -4,10 +4,14 @@
 * the stream: ``../shared/realdata/fap/xface_anger.fap`` repeated to 10,800 frames (a temp dir);
 * FBA decode and encode in frames/s, in-process (``decode_fba`` / ``encode_fba``, best of
   ``--repeat``) and through the CLI (``fbacodec decode big.fba -o big.fap`` and ``fbacodec encode
-  big.fap -o big.fba``, best of ``--cli-repeat``), the CLI figure with the start-up subtracted and
-  reported apart: the same command on the file cut to one frame (interpreter, imports, option
-  parsing, output writing), and ``fbacodec --version`` for reference;
-* .fap text read and write seconds of that stream (``read_fap`` / ``write_fap``);
+  big.fap -o big.fba``, best of ``--cli-repeat``), the CLI figure with the command's fixed cost
+  subtracted and reported apart: the same command on the file cut to one frame (interpreter,
+  imports, option parsing, output writing), run alternately with the big one so that a change in
+  the machine's load hits both; start-up split into ``python -c pass``, ``import fbacodec.cli``
+  and ``fbacodec --version``.  CLI runs keep the bytecode cache (as an installed package does),
+  with one warm-up run each;
+* .fap and frames JSON read and write seconds of that stream, compiled text core vs numpy/json
+  (``read_fap`` / ``write_fap`` / ``read_frames_json`` / ``write_frames_json``);
 * symbols/s of the arithmetic decoder alone: one segment of 200,000 symbols in 66 adaptive models
   of 121 symbols (the width of a real FAP inter model) decoded by ``SacDecoder`` (pure) and by
   the core's ``sac_decode``;
@@ -16,9 +20,11 @@
 
 The pure column runs with ``FBACODEC_PURE=1`` (CLI) or :func:`fbacodec.native.pure`
 (in-process).  Targets (issue 10, this 2-core machine): CLI decode >= 100,000 frames/s, CLI encode
->= 50,000 frames/s, in-process decode >= 250,000 frames/s (compiled path).
+>= 50,000 frames/s, in-process decode >= 250,000 frames/s, text read/write of the stream < 0.1 s
+(compiled path).  Times are CPU seconds (``--clock wall`` for elapsed), the best of several runs:
+the machine is shared, and the best run is the one least disturbed.
 
-    python scripts/bench_speed.py [--repeat 5] [--cli-repeat 5] [--no-bifs] [--json]
+    python scripts/bench_speed.py [--repeat 15] [--cli-repeat 7] [--no-bifs] [--json]
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@
 /* -- model ------------------------------------------------------------------------------ */
 
 /* Two layouts of the counts once a model has adapted (both give the same intervals):
- *  - small alphabets (n <= SAC_CUM_MAX, the FAP/BAP inter models of real streams): `cum`, the cumulative
+ *  - small alphabets (n <= SAC_CUM_MAX, most FAP/BAP inter models): `cum`, the cumulative
  *    counts cum[i] = freq[0] + ... + freq[i-1] as 16-bit integers (the total never exceeds
  *    16383), padded to a multiple of 16 entries that are above any target (SAC_CUM_PAD, raised
  *    with the real entries: at most 16383 updates separate two rescales, so they stay below

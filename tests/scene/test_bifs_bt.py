@@ -335,7 +335,8 @@ def test_gpac_strings_only_escape_a_quote():
     """GPAC's dumps escape only a quote: a coded  & ' \\" > <  is dumped as "& ' \\\\" > <"
     (bifs-text-unicode_dec.bt); read with VRML escapes it is unterminated."""
     text = 'Group { children [ Shape { geometry Text { string ["a \\\\" b" "c\\\\d"] } } ] }'
-    with pytest.raises(ParseError, match="unterminated string"):
+    # read with VRML escapes, `\\"` ends the string and ` b"` is left over
+    with pytest.raises(ParseError, match=r"1:59: expected a string \(Text.string\[1\]\), found 'b'"):
         read_bt(text)
     for kw in ({"gpac_strings": True}, {"mp4box": True}):
         doc = read_bt(text, **kw)

@@ -154,8 +154,6 @@ def _layout(text: str) -> list[str]:
 # the scenes whose dump differs from MP4Box's beyond number formatting, and why
 LAYOUT_DIFFERS = {
     "bifs-media-audiosource-mixing": "a Script's text ends on another line (Script writing)",
-    "bifs-misc-hc-proto-depthgroup": "an empty MF field coded explicitly: MP4Box omits it",
-    "bifs-proto-route": "an empty MF field coded explicitly: MP4Box omits it",
     "bifs-externproto-nood": "an EXTERNPROTO URL with '#' is written as a list, not \"\"url\"\"",
 }
 

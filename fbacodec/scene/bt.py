@@ -880,8 +880,11 @@ class _Parser:
                 if name not in ids:
                     ids[name] = len(ids) + 1
                 node.node_id = ids[name]
-            else:
+            elif name in self.node_ids:
                 node.node_id = self.node_ids[name]
+            else:       # defensive: the pre-pass and the parser disagree on the text
+                raise self.error(f"DEF {name!r} where the pre-pass saw none (a string or "
+                                 f"comment read two ways?)", name_tok)
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
             # known before its fields, as in GPAC's loader: a USE inside the node's own
@@ -1186,7 +1189,8 @@ class _Parser:
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
             a = self.peek()
-            if a.kind == "str" and a.end < self.n and self.text[a.end] not in _TOKEN_BOUNDARY:
+            if a.kind == "str" and a.end < self.n and self.text[a.end] not in _TOKEN_BOUNDARY \
+                    and "\n" not in self.text[a.pos:a.end]:
                 # GPAC writes (and reads) ""od:20"" / ""lib.bt#NAME"": one word in which
                 # quotes only toggle quoting (_gpac_word)
                 w, end = _gpac_word(self.text, a.pos)
@@ -1562,7 +1566,8 @@ class _Parser:
         if t.kind == "num":
             self.next()
             return self.int_text(t) if _INT.match(t.text) else float(t.text)
-        if t.kind == "str" and t.end < self.n and self.text[t.end] not in _TOKEN_BOUNDARY:
+        if t.kind == "str" and t.end < self.n and self.text[t.end] not in _TOKEN_BOUNDARY \
+                and "\n" not in self.text[t.pos:t.end]:
             # a string glued to more text ('""http://x.mp4"', suite:
             # bifs-timeline-mediacontrol-http): MP4Box reads a descriptor value as one word
             # in which quotes only toggle quoting, up to a blank or the end of the line

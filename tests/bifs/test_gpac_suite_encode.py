@@ -311,3 +311,13 @@ def test_replace_scene_with_protos_round_trips():
     assert geo.proto is proto and list(geo.fields.values()) == [(3.0, 4.0)]
     assert [s.data for s in encode_scene(back, back.config).samples] == \
         [s.data for s in enc.samples]
+
+
+def test_a_string_across_lines_in_a_descriptor_is_not_a_gpac_word():
+    # the pre-pass reads '"55 ... "' as one string (so the DEF inside it is no DEF): the
+    # descriptor must read it the same way, not as the one-line word '55'
+    from fbacodec.errors import ParseError
+    text = ('InitialObjectDescriptor {\n audioProfileLevelIndication "55\n visual 1\n}\n'
+            'Group { children [ DEF BODY Transform {} ] }\n"x"y\n')
+    with pytest.raises(ParseError):
+        read_bt(text)

@@ -335,7 +335,9 @@ def test_gpac_strings_only_escape_a_quote():
     """GPAC's dumps escape only a quote: a coded  & ' \\" > <  is dumped as "& ' \\\\" > <"
     (bifs-text-unicode_dec.bt); read with VRML escapes it is unterminated."""
     text = 'Group { children [ Shape { geometry Text { string ["a \\\\" b" "c\\\\d"] } } ] }'
-    with pytest.raises(ParseError, match="unterminated string"):
+    # (the quote glued after "d" reads as a GPAC word to the line end, as MP4Box reads one in a
+    # descriptor, so the error is the stray word before it)
+    with pytest.raises(ParseError, match="unterminated string|found 'b'"):
         read_bt(text)
     for kw in ({"gpac_strings": True}, {"mp4box": True}):
         doc = read_bt(text, **kw)

@@ -40,7 +40,9 @@ checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position
 a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
-PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
+PROTO / EXTERNPROTO declarations come before the scene node (or, in a later scene, between
+``REPLACE SCENE BY`` and its root); a PROTO body numbers its DEF'd nodes and routes from 1 in text
+order.  ``SceneReplace.use_names`` is not
 carried by BT (it is MP4Box's ``-def`` option): it reads as False.  A .wrl whose root is not one
 grouping node gets its root nodes wrapped in a Group (BT requires one SFTopNode root).
 
@@ -650,11 +652,14 @@ class _Parser:
         that names a node DEF'd further on (GPAC's "non-linear parsing") is read again at the
         end of the text."""
         start = self.mark()
+        defined, scope = dict(self.defined), set(self.scope)
         try:
             return self._command_buffer_now(what)
         except ParseError as e:
             if "is not defined in this text" not in str(e) and "undefined" not in str(e):
                 raise
+        # the names DEF'd by the part read are DEF'd again when it is read again
+        self.defined, self.scope = defined, scope
         self.rewind(start)
         self.skip_balanced()
         cmds: list = []
@@ -887,8 +892,8 @@ class _Parser:
                                  f"comment read two ways?)", name_tok)
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
-            # known before its fields, as in GPAC's loader: a USE inside the node's own
-            # subtree is that node (a cyclic graph, suite: bifs-misc-cyclic-graph)
+            # known from its DEF on, as in GPAC's loader: a USE inside its own fields makes a
+            # cycle, which BIFS allows (suite: bifs-misc-cyclic-graph, bifs-keynavigator)
             self.defined[name] = node
             self.scope.add(name)
         self.nodes += 1
@@ -1212,10 +1217,12 @@ class _Parser:
         outer_deferred, self.deferred_buffers = self.deferred_buffers, []
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
-                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
-        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested)
+                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}),
+                 self.protos)
+        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested), and the
+        # PROTOs it declares are its own (VRML's scoping: not known after the body)
         (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-         self.proto_route_ids) = {}, set(), 0, {}, {}
+         self.proto_route_ids, self.protos) = {}, set(), 0, {}, {}, dict(self.protos)
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -1239,7 +1246,7 @@ class _Parser:
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-             self.proto_route_ids) = outer
+             self.proto_route_ids, self.protos) = outer
         self.protos[proto.name] = proto
         return proto
 
@@ -1462,8 +1469,9 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
-            # MP4Box's loader reads the PROTOs the new scene declares before its root
-            protos = []
+            # the new scene's PROTO list comes between BY and its root (MP4Box's dumps:
+            # bifs-all_dec.bt); its PROTO IDs count from 1 again
+            protos, self.next_proto_id = [], 0
             while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
                 protos.append(self.proto_declaration())
             root = self.sf_node("SFTopNode", "REPLACE SCENE")

@@ -35,7 +35,9 @@ CORPUS = HERE / "corpus"
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-CASE_SECONDS = 2.0                 # generous per-input bound (2-core machine shared by many)
+# generous per-input bound in CPU seconds of this process: a decoder that loops or grows without
+# bound burns CPU, while a machine shared by many only stretches the wall clock
+CASE_SECONDS = 2.0
 TIME_BOUND: float | None = CASE_SECONDS   # None under atheris: libFuzzer's -timeout catches hangs
 
 
@@ -246,7 +248,7 @@ def check(name: str, data: bytes):
     CASE_SECONDS) raises :class:`Unclean`."""
     from fbacodec.errors import BitstreamError, FbaCodecError, ParseError, UnsupportedError
     ep = ENTRY_POINTS[name]
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     err = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -256,7 +258,7 @@ def check(name: str, data: bytes):
             err = e
         except Exception as e:
             raise Unclean(f"{name}: {type(e).__name__}: {e}") from e
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     if TIME_BOUND is not None and dt > TIME_BOUND:
         raise Unclean(f"{name}: {dt:.2f} s for {len(data)} bytes")
     # without a position: only a refusal of the config itself (UnsupportedError, e.g.
@@ -280,7 +282,7 @@ def survive(fn, data, label: str = "", seconds: float = CASE_SECONDS):
     raised (or None); anything else fails, as does taking longer than CASE_SECONDS or a
     BitstreamError without its bit position."""
     from fbacodec.errors import BitstreamError, FbaCodecError
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     err = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -288,7 +290,7 @@ def survive(fn, data, label: str = "", seconds: float = CASE_SECONDS):
             fn(data)
         except FbaCodecError as e:
             err = e
-    dt = time.perf_counter() - t0
+    dt = time.process_time() - t0
     STATS["cases"] += 1
     if dt > STATS["slowest"]:
         STATS["slowest"], STATS["slowest_case"] = dt, label
@@ -402,9 +404,9 @@ def _fuzz_main(argv: list[str]) -> None:
     stats = {"slowest_s": 0.0, "slowest_len": 0, "execs": 0}
 
     def one(data: bytes) -> None:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         check(name, data)
-        dt = time.perf_counter() - t0
+        dt = time.process_time() - t0
         stats["execs"] += 1
         if dt > stats["slowest_s"]:
             stats.update(slowest_s=dt, slowest_len=len(data))

@@ -282,7 +282,8 @@ class BifsEncoder:
             w.write(1, 2)
             target = self._node_ref(w, cmd.node, "FieldReplace target")
             f = self._field_ref(w, target, cmd.field, "IN")
-            self._in_field_replace = True        # a Script url replaced: no declarations
+            # a Script's url replaced: MP4Box sends no declarations (docs/bifs-nodes.md)
+            self._in_field_replace = f.type == "MFScript"
             try:
                 self._field(w, target, f, cmd.value, 0)
             finally:

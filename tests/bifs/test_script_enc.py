@@ -487,3 +487,15 @@ def test_decoder_of_the_encoder_output_is_exact_on_the_bt_example():
     assert s.fields["url"] == ["javascript:\nfunction act(value,timestamp) {\n count++;\n"
                                " if (count>=20) count=0;\n txt[0]='n: '+count;\n}\n\n"]
     assert s.fields["count"] == 3
+
+
+def test_a_script_inside_another_field_replacement_keeps_its_declarations():
+    bt = '''DEF G Group { children [] }
+AT 100 { REPLACE G.children BY [ Script { field SFInt32 q 7 eventOut SFInt32 out
+ url "javascript:\nfunction initialize() {\n out=q;\n}\n\n" } ] }'''
+    doc = read_bt(bt)
+    back = decode_stream(encode_stream(doc.stream))
+    s = back.access_units[1].commands[0].value[0]
+    assert [(f.event, f.name) for f in s.script_fields] == [("field", "q"), ("eventOut", "out")]
+    assert s.fields["q"] == 7
+    assert s.fields["url"] == ["javascript:\nfunction initialize() {\n out=q;\n}\n\n"]

@@ -499,3 +499,25 @@ AT 100 { REPLACE G.children BY [ Script { field SFInt32 q 7 eventOut SFInt32 out
     assert [(f.event, f.name) for f in s.script_fields] == [("field", "q"), ("eventOut", "out")]
     assert s.fields["q"] == 7
     assert s.fields["url"] == ["javascript:\nfunction initialize() {\n out=q;\n}\n\n"]
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5000), st.lists(_simple, max_size=2),
+                          st.booleans()), min_size=1, max_size=5, unique_by=lambda c: c[0]),
+       st.one_of(st.none(), st.lists(_simple, max_size=2)))
+def test_switch_programs_reencode_from_their_printed_form(cases, default):
+    def stmt(s):
+        return s if isinstance(s, str) else s[1].strip()
+    text = "function f(n) { switch (n) { "
+    for value, body, brk in cases:
+        text += f"case {value}: " + " ".join(map(stmt, body)) + (" break;" if brk else " ")
+    if default is not None:
+        text += "default: " + " ".join(map(stmt, default))
+    text += " } }"
+    bits = _encode(text)
+    printed = _decode(bits)
+    _same_bits(_encode(printed), bits)            # the printed form codes the same tree
+    # the case width: bits 51..55 (f, (n), {, switch, (n: identifier #1 of 2))
+    r = BitReader(bits.getvalue(), 51, bits.pos)
+    assert r.read(5, "width") == max(v.bit_length() for v, _, _ in cases) + 1
+    assert [f"case {v}:" in printed for v, _, _ in cases] == [True] * len(cases)

@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(not (SUITE / "manifest.json").is_file(),
 
 # what fbacodec reaches today (a ratchet: raise it when more scenes pass, never lower it)
 MIN_DECODED = 184
-MIN_ENCODED = 180
+MIN_ENCODED = 181
 
 
 def _report():

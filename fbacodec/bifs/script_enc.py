@@ -63,10 +63,10 @@ _OPERATORS = (">>>=", "<<=", ">>=", ">>>", "==", "!=", "+=", "++", "-=", "--", "
               "&=", "&&", "|=", "||", "^=", "<<", "<=", ">>", ">=",
               ".", "!", "=", "+", "-", "*", "/", "%", "&", "|", "^", "<", ">", "?", ":", "~",
               ",", ";", "{", "}", "(", ")", "[", "]")
-# JavaScript keywords MP4Box's tokeniser does not know: it would take them for identifiers
+# reserved words of JavaScript (ES5) that MP4Box's tokeniser does not know: it would take
+# them for identifiers and code another program
 NOT_KEYWORDS = frozenset(("do", "try", "catch", "finally", "throw", "typeof", "instanceof",
-                          "delete", "void", "with", "in", "of", "const", "let", "class", "yield",
-                          "await"))
+                          "delete", "void", "with", "in", "const", "class"))
 MAX_EXPRESSIONS = 99                    # MP4Box's comma list holds 100 separators
 _PREFIXES = ("javascript:", "vrmlscript:", "ecmascript:", "mpeg4script:")
 

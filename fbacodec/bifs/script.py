@@ -10,7 +10,8 @@ BT dumps (one space of indentation per block level, ``javascript:`` and a newlin
 blank line after each function), so that a decoded scene compares equal to MP4Box's ``_dec.bt``.
 
 This module knows the syntax only; the field values of the declarations are read by the BIFS
-decoder through the ``read_decl`` callback.
+decoder through the ``read_decl`` callback.  The encoder of the same syntax, with MP4Box's
+choices, is :mod:`fbacodec.bifs.script_enc`.
 """
 
 from __future__ import annotations

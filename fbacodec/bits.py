@@ -191,6 +191,18 @@ class BitWriter:
     def write_bytes(self, data: bytes) -> None:
         self.bits.frombytes(bytes(data)) if self.pos % 8 == 0 else self.bits.extend(_ba(data))
 
+    def write_codes(self, codes, n: int) -> None:
+        """Write every value of an integer array as ``u(n)`` (1 <= n <= 32), in order: the
+        low n bits of each, as :meth:`write` would, in one numpy pass."""
+        import numpy as np          # (here: the bit layer itself does not need numpy)
+        c = np.ascontiguousarray(np.asarray(codes, dtype=np.int64).ravel() & ((1 << n) - 1),
+                                 dtype=">u4")
+        bits = np.unpackbits(c.view(np.uint8).reshape(-1, 32 // 8), axis=1)
+        chunk = bitarray(endian="big")
+        chunk.frombytes(np.packbits(bits[:, 32 - n:]).tobytes())
+        del chunk[len(c) * n:]
+        self.bits.extend(chunk)
+
     def write_float32(self, v: float) -> None:
         self.bits.extend(_ba(struct.pack(">f", v)))
 

@@ -20,6 +20,18 @@ settings: deflate level 9, LZMA2 preset 9 | EXTREME).
     python scripts/bench_bifs.py              # table
     python scripts/bench_bifs.py --json       # machine-readable
     python scripts/bench_bifs.py -n 2000      # a smaller face
+    python scripts/bench_bifs.py --cli        # the CLI timings only (issue 10, item 4)
+
+``--cli`` times the commands themselves (issue 10's targets): the face written as BT (plain,
+quantised, quantised with the predictive layout) and ``fbacodec encode face.bt -o face.bifs``
+(``--predictive`` for the third), ``fbacodec decode face.bifs -o face.bt`` and ``-o face.json``,
+each the best of ``--repeat`` runs in CPU seconds (the machine is shared).  Each child runs
+the same command on a tiny scene (one Shape) first: the fixed cost (interpreter start-up,
+imports, option parsing, first-use set-up), printed apart (whole-process CPU of the tiny
+command alone, from ``os.wait4``); the face's figure is the CPU time of the second command in
+that child, and its memory the growth of the child's peak RSS over the baseline the first one
+left (``VmHWM`` of ``/proc/self/status``).  Every output is checked: the .bifs decodes to BT equal
+to what ``encode_stream`` / ``write_bt`` give in-process.
 """
 
 from __future__ import annotations
@@ -28,7 +40,10 @@ import argparse
 import gzip
 import json
 import lzma
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -196,6 +211,152 @@ def run(n: int, repeat: int) -> dict:
             "decode_target_met": worst_dec < TARGET_S}
 
 
+#: issue 10's targets for synthetic_face(10000) through the CLI, fixed cost excluded (seconds)
+CLI_TARGETS = {"encode": 0.39, "decode_bt": 0.23}
+CLI_RSS_TARGET_MB = 40.0
+
+TINY_BT = """InitialObjectDescriptor {
+ objectDescriptorID 1
+ esDescr [ ES_Descriptor { ES_ID 1 decConfigDescr DecoderConfigDescriptor {
+  streamType 3 decSpecificInfo BIFSConfig { isCommandStream true pixelMetric false } } } ]
+}
+Group { children [ Shape { geometry Box { size 1 2 3 } } ] }
+"""
+
+
+#: the child of one CLI measurement: runs the command on the tiny scene first (the fixed cost:
+#: interpreter, imports, first-use set-up), then the command on the face, and prints the CPU
+#: seconds and the peak RSS growth of the second run alone
+_CHILD = r"""
+import json, sys, time
+t0 = time.process_time()
+from fbacodec.cli import main
+
+def run(args):
+    try:
+        main(args)
+    except SystemExit as e:
+        if e.code:
+            raise
+
+def peak_mb():
+    # VmHWM: this process's own peak RSS (ru_maxrss would start from the parent's at fork)
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+
+tiny, args = json.loads(sys.argv[1])
+if tiny:
+    run(tiny)
+t1 = time.process_time()
+m1 = peak_mb()
+if args:
+    run(args)
+t2 = time.process_time()
+m2 = peak_mb()
+print(json.dumps({"fixed_s": t1 - t0, "run_s": t2 - t1, "base_mb": m1,
+                  "peak_mb": m2 - m1}), file=sys.stderr)
+"""
+
+
+def _run_child(tiny: list[str], args: list[str]) -> dict:
+    """One child: ``tiny`` (the fixed cost), then ``args``; their CPU seconds and the peak RSS
+    growth of ``args`` over the baseline the fixed part reached, and the whole child's CPU
+    seconds from ``os.wait4`` (what an ``fbacodec`` command costs from start to exit)."""
+    cmd = [sys.executable, "-c", _CHILD, json.dumps([tiny, args])]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = proc.stderr.read()
+    _, status, ru = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status):
+        raise RuntimeError(f"{' '.join(args)}: {err.decode()[-800:]}")
+    out = json.loads(err.decode().strip().splitlines()[-1])
+    out["process_s"] = ru.ru_utime + ru.ru_stime
+    return out
+
+
+def _best_child(tiny: list[str], args: list[str], repeat: int) -> dict:
+    runs = [_run_child(tiny, args) for _ in range(repeat)]
+    return {k: min(r[k] for r in runs) for k in runs[0]}
+
+
+def bench_cli(n: int, repeat: int) -> dict:
+    """issue 10 item 4: the CLI on synthetic_face(n), BT -> .bifs, .bifs -> BT and scene JSON."""
+    from fbacodec.scene.files import load_scene, scene_output_files
+    variants = [("unquantised", {}, []), ("quantised", {"quantised": True}, []),
+                ("predictive", {"quantised": True, "pmf_layout": True}, ["--predictive"])]
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        tiny_bt = tmp / "tiny.bt"
+        tiny_bt.write_text(TINY_BT)
+        tiny = {"encode": ["encode", str(tiny_bt), "-o", str(tmp / "tiny.bifs")],
+                "decode_bt": ["decode", str(tmp / "tiny.bifs"), "-o", str(tmp / "tiny_out.bt")],
+                "decode_json": ["decode", str(tmp / "tiny.bifs"), "-o",
+                                str(tmp / "tiny_out.json")]}
+        fixed = {"version": _best_child([], ["--version"], repeat)}
+        for key, args in tiny.items():
+            fixed[key] = _best_child([], args, repeat)
+        for name, kw, opts in variants:
+            stream = synthetic_face(n, **kw)
+            bt_text = write_bt(stream, config=stream.config)
+            bt = tmp / f"{name}.bt"
+            bt.write_text(bt_text)
+            bifs, out_bt, out_json = (tmp / f"{name}.bifs", tmp / f"{name}_out.bt",
+                                      tmp / f"{name}_out.json")
+            row = {"variant": name, "bt_bytes": len(bt_text.encode())}
+            for key, args in (("encode", ["encode", str(bt), "-o", str(bifs)] + opts),
+                              ("decode_bt", ["decode", str(bifs), "-o", str(out_bt)]),
+                              ("decode_json", ["decode", str(bifs), "-o", str(out_json)])):
+                r = _best_child(tiny[key] + (opts if key == "encode" else []), args, repeat)
+                row[key + "_s"] = round(r["run_s"], 4)
+                row[key + "_rss_mb"] = round(r["peak_mb"], 1)
+            # the CLI wrote what the in-process scene files API gives
+            sc = load_scene(bt)
+            (_, data), = scene_output_files(sc.stream, sc.config, str(bifs),
+                                            predictive=bool(opts))
+            assert bifs.read_bytes() == data, name
+            sc = load_scene(bifs)
+            (_, data), = scene_output_files(sc.stream, sc.config, str(out_bt),
+                                            names=sc.meta.get("names"))
+            assert out_bt.read_bytes() == data, name
+            row["bifs_bytes"] = bifs.stat().st_size
+            rows.append(row)
+    return {"n": n, "repeat": repeat,
+            "fixed": {k: {"cpu_s": round(v["process_s"], 3), "imports_s": round(v["fixed_s"], 3)
+                          if k == "version" else round(v["fixed_s"] + v["run_s"], 3),
+                          "rss_mb": round(v["base_mb"] + v["peak_mb"], 1)}
+                      for k, v in fixed.items()},
+            "rows": rows, "targets": CLI_TARGETS, "rss_target_mb": CLI_RSS_TARGET_MB}
+
+
+def format_cli(res: dict) -> str:
+    fx = res["fixed"]
+    lines = [f"CLI on synthetic_face({res['n']}): CPU seconds (user + system of the child), "
+             f"best of {res['repeat']}, in the child after the same command on a tiny scene "
+             "(start-up, imports, first use: the fixed cost); MB = peak RSS above that baseline",
+             "fixed cost (whole process, tiny scene; --version): " + ", ".join(
+                 f"{k} {v['cpu_s']:.3f} s / {v['rss_mb']:.0f} MB" for k, v in fx.items()),
+             "",
+             f"{'variant':<13}{'BT bytes':>11}{'.bifs':>10}{'BT->bifs s':>12}{'MB':>6}"
+             f"{'bifs->BT s':>12}{'MB':>6}{'bifs->json s':>14}{'MB':>6}"]
+    for r in res["rows"]:
+        lines.append(f"{r['variant']:<13}{r['bt_bytes']:>11,}{r['bifs_bytes']:>10,}"
+                     f"{r['encode_s']:>12.3f}{r['encode_rss_mb']:>6.0f}"
+                     f"{r['decode_bt_s']:>12.3f}{r['decode_bt_rss_mb']:>6.0f}"
+                     f"{r['decode_json_s']:>14.3f}{r['decode_json_rss_mb']:>6.0f}")
+    t = res["targets"]
+    for key, label in (("encode", "BT -> .bifs"), ("decode_bt", ".bifs -> BT")):
+        got = {r["variant"]: r[key + "_s"] for r in res["rows"]}
+        ok = all(v < t[key] for k, v in got.items() if k != "predictive")
+        lines.append(f"target {label} < {t[key]} s (unquantised, quantised): "
+                     f"{'met' if ok else 'NOT met'}")
+    worst = max(r[k] for r in res["rows"] for k in r if k.endswith("_rss_mb"))
+    lines.append(f"target peak memory <= {res['rss_target_mb']:.0f} MB above the baseline: "
+                 f"{'met' if worst <= res['rss_target_mb'] else 'NOT met'} ({worst:.0f} MB)")
+    return "\n".join(lines) + "\n"
+
+
 def format_table(res: dict) -> str:
     f = res["facts"]
     raw = res["references"]["raw float32/int32 arrays"]
@@ -240,7 +401,13 @@ def main(argv=None) -> int:
     ap.add_argument("-n", "--vertices", type=int, default=10000, help="face mesh vertices")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (best is kept)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    ap.add_argument("--cli", action="store_true",
+                    help="time the CLI commands instead (issue 10's targets)")
     args = ap.parse_args(argv)
+    if args.cli:
+        res = bench_cli(args.vertices, max(1, args.repeat))
+        print(json.dumps(res, indent=1) if args.json else format_cli(res), end="")
+        return 0
     res = run(args.vertices, max(1, args.repeat))
     print(json.dumps(res, indent=1) if args.json else format_table(res), end="" if not args.json
           else "\n")

@@ -130,6 +130,10 @@ def _is_default(f: FieldDef, v, signed_zero: bool = True) -> bool:
         return v is None
     if f.type == "MFNode":
         return not v
+    d = f.default
+    if f.is_mf and isinstance(v, (list, tuple)) and isinstance(d, (list, tuple)) \
+            and len(v) != len(d):
+        return False        # (what the element-wise test below gives, without its cost)
     try:
         a, b = _norm_value(f.type, v), _norm_value(f.type, f.default)
         # repr tells -0.0 from 0.0

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..bits import BitWriter, bitsize
 from ..errors import EncodeError
 from . import quant as Q
@@ -667,7 +669,8 @@ class BifsEncoder:
             w.write(bitsize(n), 5)
             w.write(n, bitsize(n))
         try:
-            for el in values:
+            block = not is_node and not is_list and self._mf_block(w, f, values)
+            for el in (() if block else values):
                 if is_list:
                     self._list_read(w)
                     w.write(0, 1)
@@ -688,6 +691,72 @@ class BifsEncoder:
             if is_node:
                 s.active_qp = saved_qp
         s._qp14_set_length(n)
+
+    def _mf_block(self, w: BitWriter, f: FieldDef, values) -> bool:
+        """Write the values of a non-node MF field as one block, when every element has one
+        fixed width (raw int32 / float32 components without efficient floats, or linearly
+        quantised components): one numpy conversion and quantisation over the whole field
+        (``quantize_array``, float32-exact like :func:`~fbacodec.bifs.quant.quantize`) and
+        one bit-packing pass.  The decoder's ``_mf_block`` is the other side.  Returns False,
+        having written nothing, for anything else (normals, rotations, efficient floats,
+        strings, values that are not plain numbers of the right shape, NaN, a value out of
+        range, an invalid QP): the per-value path codes it and reports any error."""
+        s = self.s
+        sftype = f.sftype
+        qi = s._quant_info(f, sftype)
+        if qi is None:
+            if sftype == "SFInt32":
+                ncomp = 1
+            elif sftype in RAW_FLOAT_COMPS and not s._efficient():
+                ncomp = RAW_FLOAT_COMPS[sftype]
+            else:
+                return False
+        else:
+            cat, nbits, bmin, bmax, offset = qi
+            if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
+                return False
+            ncomp = NCOMP[sftype]
+        is_int = sftype == "SFInt32"
+        try:
+            a = np.asarray(values) if is_int else np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            return False
+        if a.shape != ((len(values),) if ncomp == 1 else (len(values), ncomp)):
+            return False
+        if is_int:
+            if a.dtype.kind not in "iu":           # floats, strings, objects: per value
+                return False
+            if qi is None:
+                if a.min() < -(1 << 31) or a.max() >= (1 << 32):
+                    return False
+                w.write_bytes((a.astype(np.int64) & 0xFFFFFFFF).astype(">u4").tobytes())
+            else:
+                codes = a.astype(np.int64) - int(offset)
+                if not self.gpac_compat and (codes.min() < 0 or codes.max() >> nbits):
+                    return False                  # the per-value path names the value
+                w.write_codes(codes, nbits)
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                v32 = a.astype(np.float32)
+            if qi is None:
+                if not np.isfinite(v32).all():    # NaN, infinities, beyond FLT_MAX
+                    return False
+                w.write_bytes(v32.astype(">f4").tobytes())
+            else:
+                lo = np.asarray(bmin, dtype=np.float32)
+                hi = np.asarray(bmax, dtype=np.float32)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    span = hi - lo
+                if np.isnan(a).any() or not (np.isfinite(span).all() and (span > 0).all()):
+                    return False
+                w.write_codes(Q.quantize_array(v32, lo, hi, nbits), nbits)
+        if s.stats is not None:
+            total = len(values) * ncomp * (32 if qi is None else nbits)
+            if qi is None:
+                s.stats.raw_bits += total
+            else:
+                s.stats.quantised_bits += total
+        return True
 
     def _try_pmf(self, w: BitWriter, node: Node, f: FieldDef, values) -> bool:
         from . import predictive as P

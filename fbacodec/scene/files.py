@@ -22,7 +22,6 @@ line/column for text, BitstreamError with the bit position for streams).
 from __future__ import annotations
 
 import copy
-import json
 import os
 import warnings
 from pathlib import Path
@@ -35,7 +34,7 @@ from ..containers.bifsfile import read_bifs_file, write_bifs_file
 from ..containers.nhnt import nhnt_base, nhnt_bytes, parse_nhnt, read_nhnt_triple
 from ..containers.stream import EncodedStream
 from .model import BifsConfig, BifsStream, Node
-from .scenejson import load_scene_json, scene_to_json
+from .scenejson import dumps as scenejson_dumps, load_scene_json, scene_to_json
 from ..errors import FbaCodecError, FormatWarning, ParseError
 from ..fileio import write_outputs
 from .stats import bifs_stats
@@ -261,7 +260,7 @@ def scene_output_files(stream: BifsStream, config: BifsConfig | None, path: str,
         return [(base + ".nhnt", nhnt), (base + ".media", media), (base + ".info", info)]
     s = _with_config(stream, config)
     if kind == "scene":
-        text = json.dumps(scene_to_json(s, config), indent=1, ensure_ascii=False) + "\n"
+        text = scenejson_dumps(scene_to_json(s, config)) + "\n"
         return [(path, text.encode("utf-8"))]
     if kind == "bt":
         return [(path, write_bt(s, config=config, names=names).encode("utf-8"))]

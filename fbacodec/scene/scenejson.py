@@ -193,8 +193,95 @@ def _mf_floats_json(sft: str, v) -> list | None:
         return None
     if arr.shape != ((len(arr),) if n == 1 else (len(arr), n)):
         return None
-    flat = np.array(format_float32_array(arr).split(" "), dtype=np.float64)
+    flat = np.fromstring(format_float32_array(arr), dtype=np.float64, sep=" ")
     return flat.tolist() if n == 1 else flat.reshape(-1, n).tolist()
+
+
+def dumps(obj: Any) -> str:
+    """``json.dumps(obj, indent=1, ensure_ascii=False)``, the text of a scene JSON file, written
+    faster: with an indent, :mod:`json` runs its pure-Python encoder, one generator step per
+    value, while a 10k-vertex face has ~100,000 numbers.  Here a list of plain numbers (or of
+    rows of plain numbers: an MF field) is one ``join`` of their ``repr`` (what :mod:`json`
+    writes for a finite float or an int); anything else is written as :mod:`json` does.  An
+    object :mod:`json` cannot write (or would write differently: a non-string key, NaN) goes to
+    :func:`json.dumps` itself, so the text and the errors are always json's."""
+    try:
+        out: list[str] = []
+        _dump(obj, 0, out)
+    except _NotPlain:
+        return json.dumps(obj, indent=1, ensure_ascii=False)
+    return "".join(out)
+
+
+class _NotPlain(Exception):
+    pass
+
+
+_NUMBER_TYPES = frozenset((int, float))
+_encode_str = json.encoder.encode_basestring
+
+
+def _numbers_text(values, sep: str) -> str | None:
+    """``sep``.join of the reprs of a list of ints/floats, None if not all plain and finite."""
+    if not set(map(type, values)) <= _NUMBER_TYPES:
+        return None
+    text = sep.join(map(repr, values))
+    return None if "n" in text else text      # nan / inf (json writes NaN / Infinity)
+
+
+def _dump(o: Any, level: int, out: list) -> None:
+    t = type(o)
+    if t is str:
+        out.append(_encode_str(o))
+    elif o is None:
+        out.append("null")
+    elif o is True:
+        out.append("true")
+    elif o is False:
+        out.append("false")
+    elif t is int:
+        out.append(repr(o))
+    elif t is float:
+        if o != o or o in (math.inf, -math.inf):
+            raise _NotPlain
+        out.append(repr(o))
+    elif t is list or t is tuple:
+        if not o:
+            out.append("[]")
+            return
+        ind = "\n" + " " * (level + 1)
+        text = _numbers_text(o, "," + ind)
+        if text is None and set(map(type, o)) == {list}:
+            ind2 = ind + " "
+            sep2, close = "," + ind2, ind + "]"
+            rows = [_numbers_text(r, sep2) if r else None for r in o]
+            if None not in rows:
+                text = ("," + ind).join(["[" + ind2 + r + close for r in rows])
+        if text is not None:
+            out.append("[" + ind + text + ind[:-1] + "]")
+            return
+        out.append("[")
+        for i, v in enumerate(o):
+            out.append("," + ind if i else ind)
+            _dump(v, level + 1, out)
+        out.append(ind[:-1] + "]")
+    elif t is dict:
+        if not o:
+            out.append("{}")
+            return
+        ind = "\n" + " " * (level + 1)
+        out.append("{")
+        first = True
+        for k, v in o.items():
+            if type(k) is not str:
+                raise _NotPlain
+            out.append(ind if first else "," + ind)
+            first = False
+            out.append(_encode_str(k) + ": ")
+            _dump(v, level + 1, out)
+        out.append(ind[:-1] + "}")
+    else:
+        raise _NotPlain
 
 
 def config_to_json(cfg: BifsConfig) -> dict:

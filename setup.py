@@ -16,5 +16,12 @@ setup(
             extra_compile_args=["-O3"],
             optional=True,
         ),
+        Extension(
+            "fbacodec.bifs._pmfcore",
+            sources=["fbacodec/bifs/_pmfcore.c"],
+            depends=["fbacodec/entropy/sac_core.h"],
+            extra_compile_args=["-O3"],
+            optional=True,
+        ),
     ],
 )

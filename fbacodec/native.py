@@ -13,7 +13,7 @@ import contextlib
 import importlib
 import os
 
-__all__ = ["fba_core", "implementation", "pure", "compiled_available"]
+__all__ = ["fba_core", "pmf_core", "implementation", "pure", "compiled_available"]
 
 _FORCED_PURE = os.environ.get("FBACODEC_PURE", "").strip() not in ("", "0")
 _forced = _FORCED_PURE
@@ -40,6 +40,15 @@ def fba_core():
         return None
     m = _modules.get("fbacodec.fba._fbacore", False)
     return _load("fbacodec.fba._fbacore") if m is False else m
+
+
+def pmf_core():
+    """The ``fbacodec.bifs._pmfcore`` extension (BIFS predictive MF fields), or None on the
+    pure path."""
+    if _forced:
+        return None
+    m = _modules.get("fbacodec.bifs._pmfcore", False)
+    return _load("fbacodec.bifs._pmfcore") if m is False else m
 
 
 def implementation() -> str:

@@ -35,6 +35,7 @@ from typing import Sequence
 import numpy as np
 from bitarray import bitarray
 
+from .. import native
 from ..bits import BitReader, BitWriter, bitsize
 from ..entropy.sac import TOP, Model, SacDecoder, SacEncoder
 from ..errors import BitstreamError, EncodeError, EndOfStreamError, UnsupportedError
@@ -386,6 +387,15 @@ def decode_predictive_mf(reader: BitReader, ctx: PmfContext, info: dict | None =
                                 "end of the access unit", r.end, what=r.what)
 
     prev = intra(0)
+    if info is None and mode in (0, 2) and n > 1:
+        core = native.pmf_core()
+        if core is not None:
+            # the compiled core decodes the plain path; None: the code below does it all
+            out = core.pmf_decode(r.bits, r.end, r.pos, n, ncomp, bof, mode, qn, comp_nbits,
+                                  comp_min, prev)
+            if out is not None:
+                data, r.pos, _ = out
+                return ctx.reconstruct(np.frombuffer(data, dtype=np.int64).reshape(n, ncomp))
     aa = _AADecoder(r)
     if n > 1:
         aa.begin()
@@ -563,6 +573,23 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
     _write_comp_nbits(w, comp_nbits)
     _write_comp_min(w, comp_min, ctx)
     bof = [ctx.bound_of(c) for c in range(ncomp)]
+    if mode in (0, 2) and not plan.updates:
+        core = native.pmf_core()
+        if core is not None:
+            flags = np.zeros(n, dtype=np.uint8)
+            if mode == 2:
+                flags[[k for k in plan.intra_at if 1 <= k < n]] = 1
+            out = core.pmf_encode(np.ascontiguousarray(arr, dtype=np.int64), n, ncomp, bof, mode,
+                                  qn, comp_nbits, comp_min, flags.tobytes())
+            if out is not None:          # None: an error the code below reports
+                data, nbits, segs, lay = out
+                base = w.pos
+                chunk = bitarray(endian="big")
+                chunk.frombytes(data)
+                del chunk[nbits:]
+                w.write_bits(chunk)
+                return (w, [PmfSegment(e + base, t, win, fin) for e, t, win, fin in segs],
+                        np.flatnonzero(flags).tolist(), [(kd, e + base) for kd, e in lay])
     models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
     rows = arr.tolist()
     deltas = np.diff(arr, axis=0).tolist() if n > 1 else []

@@ -13,6 +13,7 @@ import pytest
 from bitarray import bitarray
 from hypothesis import HealthCheck, given, settings, strategies as st
 
+from fbacodec import native
 from fbacodec.containers.stream import EncodedStream
 from fbacodec.bits import BitReader, BitWriter
 from fbacodec.errors import BitstreamError, EncodeError, EndOfStreamError, UnsupportedError
@@ -346,7 +347,9 @@ def test_mode2_late_counter_clear_matters():
     try:
         sac.SacEncoder.clear_zero_run_after = lambda self, k: orig(self, 0)
         w2 = BitWriter()
-        encode_predictive_mf(w2, codes, ctx, 2, intra_at=[], comp_nbits=13, comp_min=[0, 0, 0])
+        with native.pure():         # the patched rule lives in the pure-Python coder
+            encode_predictive_mf(w2, codes, ctx, 2, intra_at=[], comp_nbits=13,
+                                 comp_min=[0, 0, 0])
     finally:
         sac.SacEncoder.clear_zero_run_after = orig
     assert w2.bits != w.bits

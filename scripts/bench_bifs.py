@@ -10,12 +10,12 @@ points, deformation tables for all 66 low-level FAPs), coded three ways:
 * the same with predictive MF fields (BIFSv2Config usePredictiveMFField; the mesh Coordinates
   DEF'd in carriers and USE'd, ``pmf_layout``, so the points can be coded predictively too).
 
-Encode and decode times are the best of ``--repeat`` runs of ``encode_stream`` /
-``decode_stream`` (the whole access unit, config included), sizes are ``.bifs`` files.  For
-comparison, the same scene's numbers as raw arrays (float32 for every float component, int32
-for every integer, UTF-8 for strings, one byte per bool: the sum of the array bytes), and the
-BT text, each plain, under gzip -9 and under xz -9e (Python's zlib/lzma with the same
-settings: deflate level 9, LZMA2 preset 9 | EXTREME).
+Encode and decode times (CPU seconds: the machine is shared) are the best of ``--repeat`` runs
+of ``encode_stream`` / ``decode_stream`` (the whole access unit, config included), sizes are
+``.bifs`` files.  For comparison, the same scene's numbers as raw arrays (float32 for every
+float component, int32 for every integer, UTF-8 for strings, one byte per bool: the sum of the
+array bytes), and the BT text, each plain, under gzip -9 and under xz -9e (Python's zlib/lzma
+with the same settings: deflate level 9, LZMA2 preset 9 | EXTREME).
 
     python scripts/bench_bifs.py              # table
     python scripts/bench_bifs.py --json       # machine-readable
@@ -109,9 +109,9 @@ def raw_arrays(stream) -> dict[str, bytes]:
 def _best(fn, repeat: int):
     best, out = None, None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         out = fn()
-        dt = time.perf_counter() - t
+        dt = time.process_time() - t
         best = dt if best is None else min(best, dt)
     return best, out
 
@@ -120,8 +120,8 @@ def bench_variant(name: str, stream, repeat: int, **opts) -> dict:
     enc_s, es = _best(lambda: encode_stream(stream, **opts), repeat)
     dec_s, _ = _best(lambda: decode_stream(es), repeat)
     data = write_bifs_file(es)
-    return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 3),
-            "decode_s": round(dec_s, 3), "oti": es.oti,
+    return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 4),
+            "decode_s": round(dec_s, 4), "oti": es.oti,
             "gzip9_bytes": len(gzip.compress(data, 9)),
             "xz9e_bytes": len(lzma.compress(data, preset=9 | lzma.PRESET_EXTREME))}
 
@@ -170,6 +170,32 @@ def bench_suite_scene(repeat: int, name: str = SUITE_SCENE) -> dict | None:
             "decode_s": round(dec_s, 4)}
 
 
+def generality(face, face_row: dict, suite: dict | None, repeat: int) -> dict:
+    """issue 9: what the per-node generality (node tables, field-by-field defaults, DEF/USE,
+    PROTO and Script checks, ...) costs on the face.  The suite scene's nodes carry almost no
+    values, so its time per node is that cost; times the face's node count, as a share of the
+    face's encode/decode time (unquantised).  Also the same face structure with 10 vertices
+    (synthetic_face(10): the same 167 nodes, few values) for comparison: an upper bound, as
+    its small MF fields still code their values one at a time."""
+    from fbacodec.bifs.config import iter_scene_nodes
+    nodes = sum(1 for au in face.access_units for c in au.commands
+                for _ in iter_scene_nodes(getattr(c, "root", None)))
+    small = synthetic_face(10)
+    enc_s, es = _best(lambda: encode_stream(small), repeat)
+    dec_s, _ = _best(lambda: decode_stream(es), repeat)
+    out = {"face_nodes": nodes, "face_encode_s": face_row["encode_s"],
+           "face_decode_s": face_row["decode_s"], "face10_encode_s": round(enc_s, 4),
+           "face10_decode_s": round(dec_s, 4),
+           "face10_share_encode": round(enc_s / face_row["encode_s"], 3),
+           "face10_share_decode": round(dec_s / face_row["decode_s"], 3)}
+    if suite:
+        for k in ("encode", "decode"):
+            per = suite[f"{k}_s"] / suite["nodes"]
+            out[f"suite_{k}_us_per_node"] = round(1e6 * per, 1)
+            out[f"share_{k}"] = round(per * nodes / face_row[f"{k}_s"], 3)
+    return out
+
+
 def run(n: int, repeat: int) -> dict:
     plain = synthetic_face(n)
     quant = synthetic_face(n, quantised=True)
@@ -200,8 +226,9 @@ def run(n: int, repeat: int) -> dict:
     }
     worst_enc = max(r["encode_s"] for r in rows)
     worst_dec = max(r["decode_s"] for r in rows)
+    suite = bench_suite_scene(repeat)
     return {"scene": f"synthetic_face({n})", "facts": _scene_facts(plain), "repeat": repeat,
-            "suite_scene": bench_suite_scene(repeat),
+            "suite_scene": suite, "generality": generality(plain, rows[0], suite, repeat),
             "bifs": rows, "references": refs, "predictive_savings": savings,
             "predictive_saved_bits": pmf.get("saved_bits"),
             "quantised_predictive_shares": {k: round(v, 4) for k, v in shares.items()},
@@ -390,6 +417,17 @@ def format_table(res: dict) -> str:
         lines.append(f"GPAC suite scene {ss['scene']}: {ss['nodes']} nodes of "
                      f"{ss['node_types']} types, {ss['bytes']:,} bytes; encode "
                      f"{1000 * ss['encode_s']:.1f} ms, decode {1000 * ss['decode_s']:.1f} ms")
+    g = res["generality"]
+    if "share_encode" in g:
+        lines.append(f"per-node generality on the face ({g['face_nodes']} nodes): the suite "
+                     f"scene's {g['suite_encode_us_per_node']:.0f} / "
+                     f"{g['suite_decode_us_per_node']:.0f} us per node (encode / decode) = "
+                     f"{100 * g['share_encode']:.1f} % / {100 * g['share_decode']:.1f} % of the "
+                     f"face's time (target <= 10 %)")
+    lines.append(f"the face's structure with 10 vertices (synthetic_face(10)): encode "
+                 f"{1000 * g['face10_encode_s']:.1f} ms, decode {1000 * g['face10_decode_s']:.1f} "
+                 f"ms = {100 * g['face10_share_encode']:.0f} % / "
+                 f"{100 * g['face10_share_decode']:.0f} % of the face's")
     ok = res["encode_target_met"] and res["decode_target_met"]
     lines.append(f"target: encode and decode each under {res['target_s']:g} s: "
                  f"{'met' if ok else 'NOT met'}")

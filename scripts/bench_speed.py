@@ -12,7 +12,8 @@
   of 121 symbols (the width of a real FAP inter model) decoded by ``SacDecoder`` (pure) and by
   the core's ``sac_decode``;
 * BIFS decode seconds of ``synthetic_face(10000)`` (unquantised, quantised) with
-  ``decode_stream`` (the BIFS codec has no compiled part yet: both columns run the same code).
+  ``decode_stream`` (numpy block coding on both paths; the compiled part of BIFS, the
+  predictive MF fields, and the CLI figures are in ``scripts/bench_bifs.py --cli``).
 
 The pure column runs with ``FBACODEC_PURE=1`` (CLI) or :func:`fbacodec.native.pure`
 (in-process).  Targets (issue 10, this 2-core machine): CLI decode >= 100,000 frames/s, CLI encode

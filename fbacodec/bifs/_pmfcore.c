@@ -5,7 +5,7 @@
  *
  *   pmf_encode(rows, n, ncomp, bof, mode, qn, comp_nbits, comp_min, intra_flags)
  *     the bits of _encode_plan after its header (an intraMode 0 or 2 plan without
- *     ArrayQPUpdates) -> (bytes, nbits, segments, layout) | None
+ *     ArrayQPUpdates) -> (bytes, nbits, segments, layout kinds, layout offsets) | None
  *   pmf_decode(bits, end, pos, n, ncomp, bof, mode, qn, comp_nbits, comp_min, first_row)
  *     the values after the first intra value -> (rows bytes(int64), new pos, intra_at) | None
  *
@@ -207,22 +207,24 @@ done:
         res = Py_None;
         Py_INCREF(res);
     } else {
-        PyObject *sl = PyList_New(segs.n), *ll = PyList_New(nlay);
-        static const char *kinds[] = {"seg", "seg2", "flag1"};
-        if (sl && ll) {
-            for (k = 0; k < segs.n; k++)
-                PyList_SET_ITEM(sl, k, Py_BuildValue("(LLLO)", (long long)segs.end[k],
-                                                     (long long)segs.tail[k],
-                                                     (long long)segs.window[k],
-                                                     segs.final[k] ? Py_True : Py_False));
-            for (k = 0; k < nlay; k++)
-                PyList_SET_ITEM(ll, k, Py_BuildValue("(sL)", kinds[lay_kind[k]],
-                                                     (long long)lay_pos[k]));
-            res = Py_BuildValue("(y#LNN)", (const char *)e.buf, (Py_ssize_t)((e.pos + 7) / 8),
-                                (long long)e.pos, sl, ll);
+        /* segments as int64 rows (end, tail zeros, window, final); the layout as kind codes
+         * (0 seg, 1 seg2, 2 flag1) and int64 offsets: the glue builds its objects in bulk */
+        int64_t *flat = malloc(sizeof(int64_t) * (size_t)(4 * segs.n + 1));
+        if (flat) {
+            for (k = 0; k < segs.n; k++) {
+                flat[4 * k] = segs.end[k];
+                flat[4 * k + 1] = segs.tail[k];
+                flat[4 * k + 2] = segs.window[k];
+                flat[4 * k + 3] = segs.final[k];
+            }
+            res = Py_BuildValue("(y#Ly#y#y#)", (const char *)e.buf,
+                                (Py_ssize_t)((e.pos + 7) / 8), (long long)e.pos,
+                                (const char *)flat, (Py_ssize_t)(32 * segs.n),
+                                (const char *)lay_kind, (Py_ssize_t)nlay,
+                                (const char *)lay_pos, (Py_ssize_t)(8 * nlay));
+            free(flat);
         } else {
-            Py_XDECREF(sl);
-            Py_XDECREF(ll);
+            PyErr_NoMemory();
         }
     }
     for (c = 0; c < nb; c++) sac_model_free(&models[c]);

@@ -7,6 +7,7 @@ global QuantizationParameter, the QP14 state machine (§4.5), when a value is qu
 from __future__ import annotations
 
 from dataclasses import dataclass, field as dc_field
+from functools import lru_cache
 
 from ..bits import bitsize
 from ..errors import UnsupportedError
@@ -142,6 +143,7 @@ def _is_default(f: FieldDef, v, signed_zero: bool = True) -> bool:
         return False
 
 
+@lru_cache(maxsize=4096)       # (a pure function of the fixed node tables, asked per node)
 def _ndt_versions(ndt: str, node_type: str):
     """(version, code) of the first version table of ``ndt`` that contains ``node_type``."""
     for v in range(1, MAX_VERSION + 1):

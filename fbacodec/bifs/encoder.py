@@ -682,7 +682,7 @@ class BifsEncoder:
             self._node_fields_in_proto(w, node, nd, depth)
             return
         def_fields = nd.def_fields
-        names = {f.name for f in nd.fields}
+        names = nd.field_names
         for k in node.fields:
             if k not in names:
                 raise EncodeError(f"{node.type} has no field {k!r}")

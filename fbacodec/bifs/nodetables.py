@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from importlib import resources
 from typing import Any
 
@@ -62,11 +62,13 @@ class FieldDef:
     default_text: str
     quant: Quant | None
 
-    @property
+    # (cached: the codecs ask for these once per field of every node; a frozen dataclass keeps
+    # them in its __dict__, outside its fields, so equality and hashing are unchanged)
+    @cached_property
     def sftype(self) -> str:
         return sf_type(self.type)
 
-    @property
+    @cached_property
     def is_mf(self) -> bool:
         return is_mf(self.type)
 
@@ -83,21 +85,25 @@ class NodeDef:
     counts: dict                             # {"IN", "DEF", "OUT", "DYN", "ALL"}
     ndt_membership: tuple[dict, ...]         # ({"version", "ndt", "code", "bits"}, ...)
 
-    @property
+    @cached_property
     def def_fields(self) -> tuple[FieldDef, ...]:
         return tuple(sorted((f for f in self.fields if f.def_ is not None), key=lambda f: f.def_))
 
-    @property
+    @cached_property
     def in_fields(self) -> tuple[FieldDef, ...]:
         return tuple(sorted((f for f in self.fields if f.in_ is not None), key=lambda f: f.in_))
 
-    @property
+    @cached_property
     def out_fields(self) -> tuple[FieldDef, ...]:
         return tuple(sorted((f for f in self.fields if f.out is not None), key=lambda f: f.out))
 
-    @property
+    @cached_property
     def dyn_fields(self) -> tuple[FieldDef, ...]:
         return tuple(sorted((f for f in self.fields if f.dyn is not None), key=lambda f: f.dyn))
+
+    @cached_property
+    def field_names(self) -> frozenset:
+        return frozenset(f.name for f in self.fields)
 
     def field(self, name: str) -> FieldDef:
         for f in self.fields:

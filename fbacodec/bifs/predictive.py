@@ -123,7 +123,7 @@ class PmfContext:
         return [tuple(row) for row in vals.tolist()]
 
 
-@dataclass
+@dataclass(slots=True)
 class PmfSegment:
     """A rewind of the decoder ("AA end"/"AA leave") after a segment or an intra flag, whose
     look-ahead may reach past the field (bifs.md 5.4, 5.6).
@@ -550,6 +550,38 @@ def _write_comp_min(w: BitWriter, cmin, ctx: PmfContext):
         w.write(m + half, ctx.nbits + 1)
 
 
+_LAYOUT_KINDS = ("seg", "seg2", "flag1")       # the compiled core's layout codes
+
+
+class _Layout(Sequence):
+    """``PmfEncodeResult.layout`` from the compiled core: the (kind, offset) pairs made on
+    demand from its arrays (a list of one tuple per value would be most of the encoder's
+    memory for a large field, and the codec itself never reads it)."""
+
+    __slots__ = ("_kinds", "_offsets")
+
+    def __init__(self, kinds: bytes, offsets: np.ndarray):
+        self._kinds = kinds
+        self._offsets = offsets
+
+    def __len__(self) -> int:
+        return len(self._kinds)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            return list(self)[i]
+        return (_LAYOUT_KINDS[self._kinds[i]], int(self._offsets[i]))
+
+    def __iter__(self):
+        return zip(map(_LAYOUT_KINDS.__getitem__, self._kinds), self._offsets.tolist())
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Sequence) and list(self) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(list(self))
+
+
 def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
     """Write the field into a fresh writer.  Returns (writer, segments, intra list, layout).
     Raises EncodeError when a delta does not fit the plan's models."""
@@ -582,14 +614,17 @@ def _encode_plan(arr: np.ndarray, ctx: PmfContext, plan: _Plan) -> tuple:
             out = core.pmf_encode(np.ascontiguousarray(arr, dtype=np.int64), n, ncomp, bof, mode,
                                   qn, comp_nbits, comp_min, flags.tobytes())
             if out is not None:          # None: an error the code below reports
-                data, nbits, segs, lay = out
+                data, nbits, segs, kinds, offsets = out
                 base = w.pos
                 chunk = bitarray(endian="big")
                 chunk.frombytes(data)
                 del chunk[nbits:]
                 w.write_bits(chunk)
-                return (w, [PmfSegment(e + base, t, win, fin) for e, t, win, fin in segs],
-                        np.flatnonzero(flags).tolist(), [(kd, e + base) for kd, e in lay])
+                sg = np.frombuffer(segs, dtype=np.int64).reshape(-1, 4)
+                segments = list(map(PmfSegment, (sg[:, 0] + base).tolist(), sg[:, 1].tolist(),
+                                    sg[:, 2].tolist(), sg[:, 3].astype(bool).tolist()))
+                layout = _Layout(kinds, np.frombuffer(offsets, dtype=np.int64) + base)
+                return w, segments, np.flatnonzero(flags).tolist(), layout
     models = [Model(1 << comp_nbits) for _ in range(ctx.nbounds)]
     rows = arr.tolist()
     deltas = np.diff(arr, axis=0).tolist() if n > 1 else []
@@ -825,10 +860,11 @@ def encode_predictive_mf(writer: BitWriter, codes, ctx: PmfContext, intra_mode: 
             continue
         base = writer.pos
         writer.write_bits(w.bits)
-        segs = [PmfSegment(s.end + base, s.tail_zeros, s.window, s.final) for s in segs]
+        if base:        # (offsets in a fresh writer are already the field's)
+            segs = [PmfSegment(s.end + base, s.tail_zeros, s.window, s.final) for s in segs]
+            layout = [(kind, e + base) for kind, e in layout]
         return PmfEncodeResult(plan.mode, plan.comp_nbits, tuple(plan.comp_min), plan.interval,
-                               intra_list, base, writer.pos, segs,
-                               [(kind, e + base) for kind, e in layout])
+                               intra_list, base, writer.pos, segs, layout)
     return None
 
 

@@ -95,6 +95,8 @@ class _Out:
     def value(self, ftype: str, v: Any) -> Any:
         if ftype.startswith("MF"):
             sft = nt.sf_type(ftype)
+            if sft == "SFInt32" and set(map(type, v)) <= {int}:
+                return list(v)                     # (what int() of each would give)
             if sft in nt.NCOMP and sft != "SFTime" and len(v):
                 fast = _mf_floats_json(sft, v)
                 if fast is not None:
@@ -229,6 +231,22 @@ def _numbers_text(values, sep: str) -> str | None:
     return None if "n" in text else text      # nan / inf (json writes NaN / Infinity)
 
 
+def _rows_text(rows: list, ind: str) -> str | None:
+    """The text of a list of equally long rows of plain finite numbers (an MF field of
+    vectors) between its brackets: one %-format over all the reprs; None otherwise."""
+    widths = set(map(len, rows))
+    if len(widths) != 1:
+        return None
+    k = widths.pop()
+    flat = list(chain.from_iterable(rows))
+    if not k or not set(map(type, flat)) <= _NUMBER_TYPES:
+        return None
+    ind2 = ind + " "
+    row = "[" + ind2 + ("%s," + ind2) * (k - 1) + "%s" + ind + "]"
+    text = ("," + ind).join([row] * len(rows)) % tuple(map(repr, flat))
+    return None if "n" in text else text      # nan / inf (json writes NaN / Infinity)
+
+
 def _dump(o: Any, level: int, out: list) -> None:
     t = type(o)
     if t is str:
@@ -252,11 +270,7 @@ def _dump(o: Any, level: int, out: list) -> None:
         ind = "\n" + " " * (level + 1)
         text = _numbers_text(o, "," + ind)
         if text is None and set(map(type, o)) == {list}:
-            ind2 = ind + " "
-            sep2, close = "," + ind2, ind + "]"
-            rows = [_numbers_text(r, sep2) if r else None for r in o]
-            if None not in rows:
-                text = ("," + ind).join(["[" + ind2 + r + close for r in rows])
+            text = _rows_text(o, ind)
         if text is not None:
             out.append("[" + ind + text + ind[:-1] + "]")
             return

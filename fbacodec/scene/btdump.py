@@ -206,7 +206,7 @@ def _mf_numbers_text(sftype: str, values, sep: str) -> str | None:
     ncomp = nt.NCOMP.get(sftype, 1)
     try:
         if sftype == "SFInt32":
-            if not all(type(v) is int for v in values):        # bools, floats: per value
+            if not set(map(type, values)) <= {int}:            # bools, floats: per value
                 return None
             return " ".join(map(str, values))
         arr = np.asarray(values, dtype=np.float64)
@@ -328,8 +328,8 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         for v in node.fields.values():
             if isinstance(v, Node):
                 collect(v, seen)
-            elif isinstance(v, list):
-                for x in v:
+            elif isinstance(v, list) and any(issubclass(t, Node) for t in set(map(type, v))):
+                for x in v:         # (a list of values, ~all of a face, is skipped at C speed)
                     if isinstance(x, Node):
                         collect(x, seen)
 

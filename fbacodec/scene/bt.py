@@ -40,7 +40,9 @@ checked against MP4Box).  Index ``[-1]`` (or ``[LAST]``) means the last position
 a bare integer or a string
 ``"od:N"`` (N decimal) is an object-descriptor reference (:class:`ODUrl`), any other string a
 URL (so a URL string of the form ``od:N`` cannot be expressed).
-PROTO / EXTERNPROTO are rejected ("PROTO not supported").  ``SceneReplace.use_names`` is not
+PROTO / EXTERNPROTO declarations come before the scene node (or, in a later scene, between
+``REPLACE SCENE BY`` and its root); a PROTO body numbers its DEF'd nodes and routes from 1 in text
+order.  ``SceneReplace.use_names`` is not
 carried by BT (it is MP4Box's ``-def`` option): it reads as False.  A .wrl whose root is not one
 grouping node gets its root nodes wrapped in a Group (BT requires one SFTopNode root).
 
@@ -173,12 +175,27 @@ class _Tok:
 
 # --- ID assignment ---------------------------------------------------------------------------
 
+def _next_available_id(taken) -> int:
+    """GPAC's scene graph's next available node ID: 1 in an empty graph, else the first gap
+    above the smallest ID in use (so IDs below it stay free: {3, 4, 6} gives 5)."""
+    if not taken:
+        return 1
+    ids = sorted(taken)
+    last = ids[0]
+    for i in ids[1:]:
+        if i > last + 1:
+            break
+        last = i
+    return last + 1
+
+
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+                err, mp4box: bool = False,
+                inserted: set[int] = frozenset()) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
     MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
-    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
-    (IDs given so far) + 1."""
+    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the scene graph's next
+    available ID (:func:`_next_available_id`)."""
     fixed = {}
     for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
@@ -207,10 +224,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 if m and int(m.group(1)) >= 1 and int(m.group(1)) + 1 not in taken:
                     take(t.text, int(m.group(1)) + 1, t)
                     continue
-                num = len(out) + 1
-                while num in taken:
-                    num += 1
-                take(t.text, num, t)
+                take(t.text, _next_available_id(taken), t)
             return out
         for t in names:
             m = auto.match(t.text)
@@ -224,13 +238,48 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 take(t.text, nxt, t)
         return out
 
+    def assign_routes_mp4box() -> dict[str, int]:
+        # MP4Box's loader (docs/bifs-nodes.md): a name met again keeps its ID; the name of an
+        # INSERT ROUTE DEF of the form R<k> (k >= 1) takes k+1 if no route has it; any other
+        # takes the next route ID: max scene route ID + 1 until an inserted route set the
+        # "max defined" ID, then that maximum + 1
+        out: dict[str, int] = {}
+        used: set[int] = set()
+        scene_max = max_defined = 0
+        for t in names_fixed(route_names, out, used):
+            if t.text in out:
+                continue
+            num = 0
+            m = re.match(r"R([0-9]{1,9})", t.text) if t.pos in inserted else None
+            if m and int(m.group(1)) and int(m.group(1)) + 1 not in used:
+                num = int(m.group(1)) + 1
+            elif max_defined:
+                max_defined += 1
+                num = max_defined
+            else:
+                num = scene_max + 1
+            out[t.text] = num
+            used.add(num)
+            if t.pos in inserted:
+                max_defined = max(max_defined, num)
+            else:
+                scene_max = max(scene_max, num)
+        return out
+
+    def names_fixed(names: list[_Tok], out: dict[str, int], used: set[int]) -> list[_Tok]:
+        for t in names:
+            if t.text in fixed:
+                out[t.text] = fixed[t.text]
+                used.add(fixed[t.text])
+        return names
+
     # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
-    # scene bifs-command-delete-route: its only route, "R1", gets ID 1): so does mp4box=True.
-    # GPAC's dumps name the route of ID k R<k-1> whatever the order (suite:
-    # bifs-command-animated-osmo4logo_dec.bt, whose first route, ID 2, is R1): the default
-    # reading takes R<k> = ID k+1, as for nodes
-    return (assign(node_names, _AUTO_NODE, "node"),
-            assign(route_names, _NO_AUTO if mp4box else _AUTO_ROUTE, "route"))
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); mp4box=True follows
+    # MP4Box's loader (assign_routes_mp4box). GPAC's dumps name the route of ID k R<k-1>
+    # whatever the order (suite: bifs-command-animated-osmo4logo_dec.bt, whose first route,
+    # ID 2, is R1): the default reading takes R<k> = ID k+1, as for nodes
+    routes = assign_routes_mp4box() if mp4box else assign(route_names, _AUTO_ROUTE, "route")
+    return assign(node_names, _AUTO_NODE, "node"), routes
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -270,6 +319,8 @@ class _Parser:
         self.pos = 0                                # where the next token not in buf starts
         self.buf: list[_Tok] = []                   # look-ahead tokens, buf[0] the current one
         self.defined: dict[str, Node] = {}          # DEF name -> the current Node of that name
+        self.def_types: dict[str, list[tuple[int, str]]] = {}   # DEF name -> (pos, node type)
+        self.forward: dict[str, Node] = {}          # USE'd before its DEF: the Node to fill
         self.scope: set[str] = set()                # names DEF'd in the current command
         self.depth = 0
         self.nodes = 0
@@ -323,6 +374,11 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
+            if pos and text[pos - 1] not in _TOKEN_BOUNDARY:
+                # a quote glued to a word ('x.mp4"'): GPAC reads on to the end of the line
+                # with quotes only toggling (_gpac_word), not to a closing quote
+                value, end = _gpac_word(text, pos)
+                return _Tok("str", value, pos, end)
             m = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
@@ -368,10 +424,12 @@ class _Parser:
         first, by one regular-expression pass over the text) and the ids pragma."""
         node_names: list[_Tok] = []
         route_names: list[_Tok] = []
+        inserted: set[int] = set()          # positions of the names of INSERT ROUTE DEF
         pragmas: list[tuple[str, int, _Tok]] = []
         distinct: set[str] = set()
         text, n, pos = self.text, self.n, 0
-        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1}   # next occurrence (str.find)
+        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1, "USE": -1}   # next occurrence
+        defs_seen: set[str] = set()
         while True:
             for key, at in ahead.items():
                 if at < pos:
@@ -381,6 +439,9 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
+                if i and text[i - 1] not in _TOKEN_BOUNDARY:   # inside a GPAC word (below)
+                    pos = _gpac_word(text, i)[1]
+                    continue
                 sm = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
@@ -414,19 +475,31 @@ class _Parser:
             name = self.scan(pos)
             if name.kind != "word":
                 continue
+            if text.startswith("USE", i):
+                # MP4Box gives a name USE'd before its DEF its ID where the USE is (its loader
+                # makes a placeholder node there); the default reading numbers by DEFs only
+                if self.mp4box and name.text not in defs_seen:
+                    defs_seen.add(name.text)
+                    node_names.append(name)
+                continue
             nxt = self.scan(name.end)
+            if nxt.kind == "word" and nxt.text != "ROUTE":
+                self.def_types.setdefault(name.text, []).append((name.pos, nxt.text))
+            defs_seen.add(name.text)
             # "DEF R ROUTE ..." or GPAC's "INSERT ROUTE DEF R ..." name a route
             before = text[max(0, i - 40):i].rstrip()
             after_route = before.endswith("ROUTE") and (len(before) == 5 or
                                                         before[-6] in _TOKEN_BOUNDARY)
             is_route = (nxt.kind == "word" and nxt.text == "ROUTE") or after_route
             (route_names if is_route else node_names).append(name)
+            if after_route:
+                inserted.add(name.pos)
             if name.text not in distinct:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
         return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
-                           self.mp4box)
+                           self.mp4box, inserted)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -579,11 +652,14 @@ class _Parser:
         that names a node DEF'd further on (GPAC's "non-linear parsing") is read again at the
         end of the text."""
         start = self.mark()
+        defined, scope = dict(self.defined), set(self.scope)
         try:
             return self._command_buffer_now(what)
         except ParseError as e:
             if "is not defined in this text" not in str(e) and "undefined" not in str(e):
                 raise
+        # the names DEF'd by the part read are DEF'd again when it is read again
+        self.defined, self.scope = defined, scope
         self.rewind(start)
         self.skip_balanced()
         cmds: list = []
@@ -769,10 +845,9 @@ class _Parser:
         if t.text == "USE":
             self.next()
             nt_ = self.expect_word(f"a DEF name after USE ({what})")
-            node = self.defined.get(nt_.text)
+            node = self.defined.get(nt_.text) or self.forward.get(nt_.text)
             if node is None:
-                raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
-                                 f"before", nt_)
+                node = self.forward_use(nt_)
             if node.proto is None and not _node_in_ndt(node.type, ndt):
                 raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
                                  f"(expects {ndt})", nt_)
@@ -788,7 +863,10 @@ class _Parser:
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
         proto = self.protos.get(t.text)
-        if proto is not None:
+        ahead = self.forward.pop(name_tok.text, None) if name_tok is not None else None
+        if ahead is not None and ahead.type == t.text and not self.proto_stack:
+            node, nd = ahead, _node_def(ahead)        # the node a USE before this DEF made
+        elif proto is not None:
             node, nd = Node(t.text, proto=proto), proto_node_def(proto)
         elif not nt.is_known_node(t.text):
             raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
@@ -811,14 +889,22 @@ class _Parser:
                 node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+            # known from its DEF on, as in GPAC's loader: a USE inside its own fields makes a
+            # cycle, which BIFS allows (suite: bifs-misc-cyclic-graph, bifs-keynavigator)
+            self.defined[name] = node
+            self.scope.add(name)
         self.nodes += 1
         if self.nodes > self.limits.max_nodes:
             raise self.limit("max_nodes", self.nodes, "nodes", t)
         self.depth += 1
         if self.depth > self.limits.max_depth:
             raise self.limit("max_depth", self.depth, "nodes nested deeper than max_depth", t)
-        self.expect_punct("{", f"after node type {t.text}")
-        while True:
+        # MP4Box reads a node type without '{' as the node with all fields default (suite:
+        # bifs-3D-positioning-gravity, "USE B Shape ]")
+        braced = self.peek().kind == "punct" and self.peek().text == "{"
+        if braced:
+            self.next()
+        while braced:
             ft = self.peek()
             if ft.kind == "punct" and ft.text == "}":
                 self.next()
@@ -849,9 +935,26 @@ class _Parser:
                 raise self.error(f"field {fd.name} of {t.text} given twice", ft)
             node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
         self.depth -= 1
-        if name_tok is not None:
-            self.defined[name_tok.text] = node
-            self.scope.add(name_tok.text)
+        return node
+
+    def forward_use(self, name_tok: _Tok) -> Node:
+        """``USE name`` before ``DEF name``: GPAC's loader accepts it (a placeholder node that
+        the DEF later replaces everywhere), so the USE is the node DEF'd further on, of the type
+        named there (suite: bifs-keynavigator, ``right USE KN2`` before ``DEF KN2``)."""
+        name = name_tok.text
+        later = [typ for pos, typ in self.def_types.get(name, ()) if pos > name_tok.pos]
+        if self.proto_stack or not later or name not in self.node_ids:
+            raise self.error(f"USE of undefined name {name!r}; expected a name DEF'd before",
+                             name_tok)
+        proto = self.protos.get(later[0])
+        if proto is None and not nt.is_known_node(later[0]):
+            raise self.error(f"USE {name}: its DEF names an unknown node type {later[0]!r}",
+                             name_tok)
+        node = Node(later[0], proto=proto)
+        node.node_id = self.node_ids[name]
+        m = _AUTO_NODE.match(name)
+        node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+        self.forward[name] = node
         return node
 
     # references
@@ -991,6 +1094,9 @@ class _Parser:
             first_root_tok = first_root_tok or t
             roots.append(self.node(None, "the scene"))
         self.parse_deferred_buffers()
+        for name in self.forward:       # the DEF after the USE was not read as predicted
+            raise self.error(f"USE of {name!r} before its DEF, which does not define a "
+                             f"{self.forward[name].type} where the text said", self.scan(0))
         top_routes = self.pending_routes + top_routes
         self.pending_routes = []
         root = None
@@ -1007,7 +1113,17 @@ class _Parser:
                                      first_root_tok)
                 root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
         stream = doc.stream
-        if root is not None or top_routes:
+        # MP4Box's BT loader opens AU 0 with a SceneReplace whatever the file holds, so a file
+        # without a scene node still codes one with a NULL root (suite: bifs-remoteiod, an IOD
+        # only), unless an AT 0 block replaces the scene itself or the scene stream is imported
+        # (an ES_Descriptor with a muxInfo: a wrapper); an empty text stays an empty stream
+        scene_at_0 = any(isinstance(c, SceneReplace) for au in aus if au.time == 0
+                         for c in au.commands)
+        es = _scene_es(doc.iod) if doc.iod is not None else None
+        imported = es is not None and _ci(es, "muxInfo") is not None
+        empty = doc.iod is None and not aus
+        if root is not None or top_routes or self.scene_protos or not (
+                scene_at_0 or imported or empty):
             stream.access_units.append(AccessUnit(
                 0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)
@@ -1074,16 +1190,14 @@ class _Parser:
         self.next()
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
-            a, b, c = self.peek(), self.peek(1), self.peek(2)
-            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
-                    and not c.text and a.end == b.pos and b.end == c.pos:
-                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
-                # empty strings
-                self.next()
-                self.next()
-                self.next()
-                w = b.text
-                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
+            a = self.peek()
+            if a.kind == "str" and a.end < self.n and self.text[a.end] not in _TOKEN_BOUNDARY:
+                # GPAC writes (and reads) ""od:20"" / ""lib.bt#NAME"": one word in which
+                # quotes only toggle quoting (_gpac_word)
+                w, end = _gpac_word(self.text, a.pos)
+                self.buf.clear()
+                self.pos = end
+                proto.extern_urls = [ODUrl(self._od_id(a, w[3:], "EXTERNPROTO url", True))
                                      if w[:3].lower() == "od:" else w]
             else:
                 proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
@@ -1099,10 +1213,12 @@ class _Parser:
         outer_deferred, self.deferred_buffers = self.deferred_buffers, []
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
-                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}))
-        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested)
+                 getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}),
+                 self.protos)
+        # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested), and the
+        # PROTOs it declares are its own (VRML's scoping: not known after the body)
         (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-         self.proto_route_ids) = {}, set(), 0, {}, {}
+         self.proto_route_ids, self.protos) = {}, set(), 0, {}, {}, dict(self.protos)
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -1126,7 +1242,7 @@ class _Parser:
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-             self.proto_route_ids) = outer
+             self.proto_route_ids, self.protos) = outer
         self.protos[proto.name] = proto
         return proto
 
@@ -1349,8 +1465,13 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
+            # the new scene's PROTO list comes between BY and its root (MP4Box's dumps:
+            # bifs-all_dec.bt); its PROTO IDs count from 1 again
+            protos, self.next_proto_id = [], 0
+            while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
+                protos.append(self.proto_declaration())
             root = self.sf_node("SFTopNode", "REPLACE SCENE")
-            cmds.append(SceneReplace(root, []))
+            cmds.append(SceneReplace(root, [], False, protos))
             return
         if self.is_word("ROUTE"):
             self.next()
@@ -1449,6 +1570,14 @@ class _Parser:
         if t.kind == "num":
             self.next()
             return self.int_text(t) if _INT.match(t.text) else float(t.text)
+        if t.kind == "str" and t.end < self.n and self.text[t.end] not in _TOKEN_BOUNDARY:
+            # a string glued to more text ('""http://x.mp4"', suite:
+            # bifs-timeline-mediacontrol-http): MP4Box reads a descriptor value as one word
+            # in which quotes only toggle quoting, up to a blank or the end of the line
+            value, end = _gpac_word(self.text, t.pos)
+            self.buf.clear()
+            self.pos = end
+            return value
         if t.kind == "str":
             self.next()
             return t.text
@@ -1471,6 +1600,27 @@ class _Parser:
             self.next()
             return t.text
         raise self.expected(f"a value for {key}")
+
+
+def _gpac_word(text: str, pos: int) -> tuple[str, int]:
+    """(value, end) of the word at ``pos`` as GPAC's BT loader reads descriptor values and
+    keywords: a quote toggles quoting and is dropped; outside quotes a blank, ``{ } [ ] ,``
+    ends the word; the end of the line always does."""
+    out = []
+    quoted = False
+    i, n = pos, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\r\n":
+            break
+        if c == '"':
+            quoted = not quoted
+        elif not quoted and c in " \t{}[],":
+            break
+        else:
+            out.append(c)
+        i += 1
+    return "".join(out), i
 
 
 def _vectors(a: np.ndarray) -> list[tuple]:

@@ -6,8 +6,10 @@ For every scene ``X`` of the suite's ``manifest.json``:
 * **decode**: the NHNT triple ``X.nhnt``/``X.media``/``X.info`` is decoded and compared
   semantically with the main stream of ``X_dec.bt`` (MP4Box's own decode), as for the FBA
   vectors: same nodes, fields (defaults allowed to be omitted), node IDs, routes and commands at
-  the same times; floats within GPAC's printed precision (6 significant digits).  Scenes without
-  ``X_dec.bt`` are not checkable.
+  the same times; floats within GPAC's printed precision (6 significant digits); the decode is
+  first cut to what GPAC's dumper can print (``compare.gpac_dump_view``).  Scenes without
+  ``X_dec.bt`` are not checkable (``bifs-remoteiod``'s shows only the IOD: its track is not
+  listed there, so its decode differs from the dump's empty stream).
 * **encode**: ``X.bt`` is encoded and compared byte for byte with ``X.media`` (every AU, its
   CTS) and ``X.info`` (the BIFSConfig); first plainly, then, where the plain encoding differs,
   read with MP4Box's node numbering (``read_bt(mp4box=True)``) and encoded with
@@ -91,11 +93,12 @@ def check_decode(name: str, suite: Path = SUITE):
     from fbacodec.bifs.codec import decode_stream
     from fbacodec.containers.nhnt import read_nhnt
     from fbacodec.scene.bt import read_bt
-    from fbacodec.scene.compare import diff
+    from fbacodec.scene.compare import diff, gpac_dump_view
 
     def go():
         enc = read_nhnt(suite / name)
-        got = decode_stream(enc, gpac_compat=True)
+        # what GPAC's dumper can print of it (an XReplace of an SF field ends its AU's dump)
+        got = gpac_dump_view(decode_stream(enc, gpac_compat=True))
         ref = read_bt(_text(suite / f"{name}_dec.bt"), source=f"{name}_dec.bt",
                       gpac_strings=True).stream
         d = diff(got, ref, rel_tol=REL_TOL, abs_tol=1e-30, defaults=True, config=False,

@@ -21,7 +21,7 @@ from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer
                     IndexedValueInsert, IndexedValueReplace, MultipleIndexedReplace,
                     MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
                     ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage,
-                    IS, Proto, ProtoField)
+                    IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField, ProtoInsert, XReplace)
 from ..bits import bitsize
 
 __all__ = ["BifsDecoder"]
@@ -250,9 +250,27 @@ class BifsDecoder:
 
     def _extended(self, r: BitReader, pos: int) -> list:
         ext = r.read(8, "extended update type")
-        if ext in (0, 1, 2):
-            raise UnsupportedError(f"PROTO commands (extended update {ext}) are not supported",
-                                   pos, what=r.what)
+        if ext == 0:
+            # ProtoListInsert: the scene's PROTO list syntax (bifs.md §2.3); the PROTOs join
+            # those already declared (their IDs resolve instances in later commands)
+            return [ProtoInsert(self._proto_list(r, 0))]
+        if ext == 1:
+            ids = []
+            if r.read_bit("ProtoDelete isList"):
+                while r.read_bit("ProtoDelete more"):
+                    ids.append(r.read(self.config.proto_id_bits, "protoID"))
+            else:
+                nb = r.read(5, "ProtoDelete count bits")
+                cpos = r.pos
+                count = r.read(nb, "ProtoDelete count")
+                self._check_count(r, count, self.config.proto_id_bits, cpos)
+                ids = [r.read(self.config.proto_id_bits, "protoID") for _ in range(count)]
+            for pid in ids:
+                self.protos.pop(pid, None)
+            return [ProtoDelete(ids)]
+        if ext == 2:
+            self.protos = {}
+            return [ProtoDeleteAll()]
         if ext == 3:
             target = self._node_ref(r, "MultipleIndexedReplace target")
             f = self._mf_field_ref(r, target, pos)
@@ -283,9 +301,51 @@ class BifsDecoder:
             self._forget(node)
             return [NodeDeleteEx(node.node_id)]
         if ext == 7:
-            raise UnsupportedError("XReplace (extended update 7) is not supported", pos,
-                                   what=r.what)
+            return [self._xreplace(r, pos)]
         raise r.error(f"unknown extended update type {ext}", pos=pos, expected="0..7", found=ext)
+
+    def _xreplace(self, r: BitReader, pos: int) -> XReplace:
+        """XReplace (extended update 7; docs/bifs-nodes.md): target node and IN field; for an
+        MF field a hasIndex bit, then a dynamic-index bit with either a node and DEF field
+        (the index is that field's value) or a position type; for an MFNode field a
+        hasChildField bit and an IN field of the child; then hasFromField, and either a node
+        and DEF field whose value is copied, or the value itself."""
+        target = self._node_ref(r, "XReplace target")
+        f = self._field_ref(r, target, "IN")
+        cmd = XReplace(target.node_id, f.name)
+        indexed = False
+        value_node, value_f = target, f
+        if f.is_mf:
+            if r.read_bit("XReplace hasIndex"):
+                indexed = True
+                if r.read_bit("XReplace isDynamicIndex"):
+                    n = self._node_ref(r, "XReplace index node")
+                    cmd.index_node = n.node_id
+                    cmd.index_field = self._field_ref(r, n, "DEF").name
+                else:
+                    cmd.index = self._pos_type(r, 16)
+            if f.type == "MFNode" and r.read_bit("XReplace hasChildField"):
+                # the child's field table is needed: GPAC's own decode takes the child at a
+                # static index, and the last child for a dynamic index or none
+                children = target.fields.get(f.name) or []
+                k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
+                child = children[k] if -len(children) <= k < len(children) else None
+                if child is None:
+                    raise r.error(f"XReplace: {target.type}.{f.name} has no child "
+                                  f"{'at ' + str(k) if k >= 0 else '(it is empty)'}, its field "
+                                  f"cannot be resolved", pos=pos)
+                value_node, value_f = child, self._field_ref(r, child, "IN")
+                cmd.child_field = value_f.name
+                indexed = False
+        if r.read_bit("XReplace hasFromField"):
+            n = self._node_ref(r, "XReplace source node")
+            cmd.from_node = n.node_id
+            cmd.from_field = self._field_ref(r, n, "DEF").name
+        elif indexed:
+            cmd.value = self._element(r, value_node, value_f, 0)
+        else:
+            cmd.value = self._field(r, value_node, value_f, 0)
+        return cmd
 
     def _scene_replace(self, r: BitReader) -> SceneReplace:
         s = self.s
@@ -465,6 +525,15 @@ class BifsDecoder:
             s._qp14_use(node)
             return node
         version = 1
+        if self.gpac_list_guard:
+            # GPAC's node decoder returns NULL, reading nothing more, when the v1 node type
+            # has more bits than the bytes it has not fetched yet (field_decode.c; it is meant
+            # for a scene of PROTOs only): inside the AU's last byte every new node is NULL
+            # (suite: bifs-all AU 1800, "REPLACE N6.lineProps BY NULL"; fba_body AU 2)
+            bits, _ = ndt_table(ndt, 1)
+            if bits > 8 * (self._nbytes - (r.pos + 7) // 8):
+                self._set_node_key("NULL")
+                return None
         while True:
             bits, _ = ndt_table(ndt, version)
             code = r.read(bits, f"{ndt} v{version} node type")

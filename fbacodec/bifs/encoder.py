@@ -10,7 +10,7 @@ from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NO
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
                      _ndt_versions, CodingState, EVENT_TYPES, node_def_of, proto_node_def)
 from .config import _command_nodes
-from ..scene.model import IS, Proto, ProtoField
+from ..scene.model import IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField, ProtoInsert, XReplace
 from .nodetables import FIELD_TYPE_CODES
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
@@ -336,8 +336,84 @@ class BifsEncoder:
             self._node_ref(w, cmd.node, "NodeDeleteEx")
             self.s.nodes.pop(cmd.node, None)
             self.written.discard(cmd.node)
+        elif isinstance(cmd, XReplace):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(7, 8)
+            self._xreplace(w, cmd)
+        elif isinstance(cmd, ProtoInsert):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(0, 8)
+            self._proto_list(w, cmd.protos, 0)
+        elif isinstance(cmd, ProtoDelete):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(1, 8)
+            nb = self.config.proto_id_bits
+            for pid in cmd.proto_ids:
+                if nb == 0 or not 0 <= pid < (1 << nb):
+                    raise EncodeError(f"ProtoDelete: PROTO ID {pid} does not fit protoIDbits = "
+                                      f"{nb}")
+            n = len(cmd.proto_ids)
+            is_list = bitsize(n) + 5 > n            # bifs.md §2.3, GPAC's choice
+            w.write(int(is_list), 1)
+            if is_list:
+                for pid in cmd.proto_ids:
+                    w.write(1, 1)
+                    w.write(pid, nb)
+                w.write(0, 1)
+            else:
+                w.write(bitsize(n), 5)
+                w.write(n, bitsize(n))
+                for pid in cmd.proto_ids:
+                    w.write(pid, nb)
+        elif isinstance(cmd, ProtoDeleteAll):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(2, 8)
         else:
             raise EncodeError(f"cannot encode command {cmd!r}")
+
+    def _xreplace(self, w: BitWriter, cmd: XReplace):
+        """XReplace (extended update 7), the decoder's syntax (docs/bifs-nodes.md)."""
+        target = self._node_ref(w, cmd.node, "XReplace target")
+        f = self._field_ref(w, target, cmd.field, "IN")
+        dynamic = cmd.index_node is not None
+        indexed = dynamic or cmd.index is not None
+        if not f.is_mf and (indexed or cmd.child_field is not None):
+            raise EncodeError(f"XReplace: {target.type}.{f.name} is {f.type}, an index or child "
+                              f"field needs an MF field")
+        vnode, vf = target, f
+        if f.is_mf:
+            w.write(int(indexed), 1)
+            if indexed:
+                w.write(int(dynamic), 1)
+                if dynamic:
+                    n = self._node_ref(w, cmd.index_node, "XReplace index node")
+                    self._field_ref(w, n, cmd.index_field, "DEF")
+                else:
+                    self._pos_type(w, cmd.index, 16)
+            if f.type == "MFNode":
+                w.write(int(cmd.child_field is not None), 1)
+                if cmd.child_field is not None:
+                    # the child that gives the field table: as the decoder resolves it
+                    children = target.fields.get(f.name) or []
+                    k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
+                    child = children[k] if -len(children) <= k < len(children) else None
+                    if not isinstance(child, Node):
+                        raise EncodeError(f"XReplace: {target.type}.{f.name} has no child node "
+                                          f"there, its field {cmd.child_field!r} cannot be coded")
+                    vnode, vf = child, self._field_ref(w, child, cmd.child_field, "IN")
+                    indexed = False
+        w.write(int(cmd.from_node is not None), 1)
+        if cmd.from_node is not None:
+            n = self._node_ref(w, cmd.from_node, "XReplace source node")
+            self._field_ref(w, n, cmd.from_field, "DEF")
+        elif indexed:
+            self._element(w, vnode, vf, cmd.value, 0)
+        else:
+            self._field(w, vnode, vf, cmd.value, 0)
 
     def _routes(self, w: BitWriter, routes):
         w.write(int(bool(routes)), 1)

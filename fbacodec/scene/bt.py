@@ -57,6 +57,8 @@ given, else 1000.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -72,9 +74,10 @@ from ..bifs.coding import node_def_of, proto_node_def
 from ..bifs.script import empty_default_text
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
-                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
+                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx, XReplace,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, IS, Proto, ProtoField)
+                    SceneReplace, SFImage, IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField,
+                    ProtoInsert)
 
 __all__ = ["BtDocument", "read_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -121,6 +124,9 @@ class BtDocument:
 # validated by one regular expression and converted by numpy in one call (``mf_numbers``).
 # Line and column are computed from a token's position only when a message needs them.
 
+# SFStrings that carry bytes (bifs.md §11)
+_BYTE_FIELDS = frozenset({("BitWrapper", "buffer"), ("CacheTexture", "image"),
+                          ("CacheTexture", "decoderSpecificInfo")})
 _SEPS = " \t\r\n\f\v,"                               # what separates tokens (commas included)
 _SKIP = re.compile(r"(?:[ \t\r\n\f\v,]+|#[^\n]*)*")
 _WORD_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#.]+')
@@ -280,6 +286,7 @@ class _Parser:
         self.warned_od = False                      # OD commands skipped (one warning)
         self.deferred_buffers: list = []            # command buffers with forward references
         self.protos: dict[str, Proto] = {}          # PROTOs declared so far, by name
+        self.proto_alts: dict[str, list[Proto]] = {}  # every PROTO of a name (GPAC's Proto0s)
         self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
         self.scene_protos: list[Proto] = []
         self.od_only_block = False
@@ -787,7 +794,7 @@ class _Parser:
         t = self.expect_word(f"a node type ({what})")
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
-        proto = self.protos.get(t.text)
+        proto = self._instance_proto(t.text)
         if proto is not None:
             node, nd = Node(t.text, proto=proto), proto_node_def(proto)
         elif not nt.is_known_node(t.text):
@@ -848,11 +855,35 @@ class _Parser:
             if fd.name in node.fields:
                 raise self.error(f"field {fd.name} of {t.text} given twice", ft)
             node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
+            if (t.text, fd.name) in _BYTE_FIELDS and isinstance(node.fields[fd.name], str):
+                node.fields[fd.name] = self._byte_string(node.fields[fd.name], ft)
         self.depth -= 1
         if name_tok is not None:
             self.defined[name_tok.text] = node
             self.scope.add(name_tok.text)
         return node
+
+    def _byte_string(self, text: str, tok: _Tok) -> str:
+        """An SFString that carries bytes (BitWrapper.buffer, CacheTexture.image and
+        .decoderSpecificInfo): GPAC's dumps print the bytes as a ``data:...;base64,`` URL
+        (suite: bifs-all_dec.bt), and MP4Box's loader also reads an even run of hex digits as
+        bytes (bifs-all.bt ``buffer "01A2B8"`` is coded 01 A2 B8).  The bytes are kept as the
+        decoder keeps them: text if they are UTF-8, else Latin-1."""
+        data = None
+        if text[:5].lower() == "data:" and ";base64," in text:
+            try:
+                data = base64.b64decode(text.split(";base64,", 1)[1], validate=True)
+            except (binascii.Error, ValueError):
+                raise self.error("bad base64 data in a data: URL", tok) from None
+        elif self.mp4box and text and len(text) % 2 == 0 and \
+                all(c in "0123456789abcdefABCDEF" for c in text):
+            data = bytes.fromhex(text)
+        if data is None:
+            return text
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError:
+            return data.decode("latin-1")
 
     # references
     def node_ref(self, what: str) -> tuple[str, Node | None, int, _Tok]:
@@ -1038,6 +1069,55 @@ class _Parser:
         return doc
 
     # PROTOs (docs/bifs-nodes.md)
+    def _declare(self, proto: Proto) -> None:
+        self.protos[proto.name] = proto
+        self.proto_alts.setdefault(proto.name, []).append(proto)
+
+    def _instance_proto(self, name: str) -> Proto | None:
+        """The PROTO an instance of ``name`` refers to.  GPAC's dumps call every unnamed PROTO
+        of a list ``Proto0`` (suite: bifs-all_dec.bt, an EXTERNPROTO and a PROTO both
+        Proto0): of several PROTOs of one name, the latest whose interface takes every field
+        the instance gives a value (looked ahead up to its closing brace)."""
+        cands = self.proto_alts.get(name)
+        if not cands or len(cands) < 2:
+            return self.protos.get(name)
+        known = {f.name for p in cands for f in p.fields}
+        given, depth, k = {}, 0, 0
+        while True:
+            t = self.peek(k)
+            k += 1
+            if t.kind == "eof" or (k == 1 and not (t.kind == "punct" and t.text == "{")):
+                break
+            if t.kind == "punct" and t.text in "{[":
+                depth += 1
+            elif t.kind == "punct" and t.text in "}]":
+                depth -= 1
+                if depth == 0:
+                    break
+            elif depth == 1 and t.kind == "word" and t.text in known:
+                given[t.text] = self.peek(k)           # the value's first token
+
+        def takes(ftype: str, v: _Tok) -> bool:
+            # the value's first token fits the field type (the PROTOs of one name in a dump
+            # may differ in their fields' types only: bifs-misc-hc-proto-depthgroup_dec.bt)
+            if v.kind == "punct" and v.text == "[":
+                return ftype.startswith("MF")
+            if v.kind == "num":
+                return ftype[2:] in ("Int32", "Float", "Time", "Vec2f", "Vec3f", "Vec4f",
+                                     "Color", "Rotation", "Image", "URL")
+            if v.kind == "str":
+                return ftype[2:] in ("String", "URL", "Script")
+            if v.kind == "word" and v.text in ("TRUE", "FALSE", "true", "false"):
+                return ftype[2:] == "Bool"
+            if v.kind == "word":
+                return ftype[2:] in ("Node", "Color")
+            return True
+        for p in reversed(cands):
+            ok = {f.name: f.type for f in p.fields if f.event in ("field", "exposedField")}
+            if all(n in ok and takes(ok[n], v) for n, v in given.items()):
+                return p
+        return self.protos.get(name)
+
     def proto_declaration(self) -> Proto:
         """``PROTO Name [ interface ] { body }`` or ``EXTERNPROTO Name [ interface ] urls``.
         PROTO IDs are given in declaration order from 1 (MP4Box: protoIDbits = bitsize of
@@ -1074,7 +1154,22 @@ class _Parser:
         self.next()
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
-            a, b, c = self.peek(), self.peek(1), self.peek(2)
+            a = self.peek()
+            raw = self.text
+            close = raw.find('""', a.pos + 2, raw.find("\n", a.pos) % (len(raw) + 1)) \
+                if a.kind == "str" and not a.text and raw.startswith('""', a.pos) else -1
+            if close > a.pos + 2 and '"' not in raw[a.pos + 2:close]:
+                # GPAC writes (and reads) ""od:20"" / ""urn:..."" / ""lib.bt#NAME"": the URL
+                # between two empty strings, taken as raw text ('.' and '#' included; suite:
+                # bifs-all_dec.bt, ""bifs-externproto-nood-lib.bt#GEOMETRY_PROTO"")
+                self.buf.clear()
+                self.pos = close + 2
+                w = raw[a.pos + 2:close]
+                proto.extern_urls = [ODUrl(self._od_id(a, w[3:], "EXTERNPROTO url", True))
+                                     if w[:3].lower() == "od:" else w]
+                self._declare(proto)
+                return proto
+            b, c = self.peek(1), self.peek(2)
             if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
                     and not c.text and a.end == b.pos and b.end == c.pos:
                 # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
@@ -1090,7 +1185,7 @@ class _Parser:
                                      if self.is_punct("[") else
                                      [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
             del fd
-            self.protos[proto.name] = proto
+            self._declare(proto)
             return proto
         # the name is bound after the body: inside it, the name is still an earlier PROTO's
         # (GPAC's dumps name several PROTOs "Proto0": bifs-proto-multiple_dec.bt)
@@ -1127,7 +1222,7 @@ class _Parser:
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
              self.proto_route_ids) = outer
-        self.protos[proto.name] = proto
+        self._declare(proto)
         return proto
 
     def script_declaration(self, node: Node, et: _Tok) -> None:
@@ -1313,7 +1408,14 @@ class _Parser:
             while not self.is_punct("]"):
                 if self.peek().kind == "eof":
                     raise self.expected("']'")
-                pos = self.index()
+                if self.is_punct("["):
+                    pos = self.index()
+                else:               # GPAC's dumps: "pos BY value"
+                    pt = self.peek()
+                    pos = self.int32("a position")
+                    if pos < 0:
+                        raise self.error(f"bad position {pos}", pt)
+                    self.expect_keyword("BY")
                 vals[pos] = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
             self.next()
             cmds.append(MultipleIndexedReplace(node.node_id, fd.name, vals))
@@ -1321,7 +1423,46 @@ class _Parser:
                 self.peek().text in _OD_COMMAND_TARGETS:
             self.skip_od_command(t)
             return
-        elif w in ("XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE"):
+        elif w == "XREPLACE":
+            cmds.append(self.xreplace())
+        elif w == "INSERTPROTO":
+            # INSERTPROTO [ PROTO ... ]: extended update 0 (ProtoListInsert)
+            self.expect_punct("[", "opening the INSERTPROTO list")
+            protos = []
+            while not self.is_punct("]"):
+                if not (self.is_word("PROTO") or self.is_word("EXTERNPROTO")):
+                    raise self.expected("PROTO, EXTERNPROTO or ']' (INSERTPROTO)")
+                protos.append(self.proto_declaration())
+            self.next()
+            cmds.append(ProtoInsert(protos))
+        elif w == "DELETEPROTO":
+            # DELETEPROTO ALL | DELETEPROTO [ name-or-ID ... ]: extended updates 2 and 1; GPAC's
+            # dumps print the IDs (bifs-all_dec.bt "DELETEPROTO [3]")
+            if self.is_word("ALL"):
+                self.next()
+                cmds.append(ProtoDeleteAll())
+                self.protos, self.proto_alts = {}, {}
+                return
+            self.expect_punct("[", "opening the DELETEPROTO list")
+            ids = []
+            while not self.is_punct("]"):
+                pt = self.peek()
+                if pt.kind == "num":
+                    pid = self.int32("a PROTO ID")
+                    if pid < 0:
+                        raise self.error(f"bad PROTO ID {pid}", pt)
+                elif pt.kind == "word" and pt.text in self.protos:
+                    self.next()
+                    pid = self.protos[pt.text].proto_id
+                else:
+                    raise self.expected("a declared PROTO name, a PROTO ID or ']' (DELETEPROTO)")
+                ids.append(pid)
+            self.next()
+            self.protos = {k: v for k, v in self.protos.items() if v.proto_id not in ids}
+            self.proto_alts = {k: [p for p in v if p.proto_id not in ids]
+                               for k, v in self.proto_alts.items()}
+            cmds.append(ProtoDelete(ids))
+        elif w == "UPDATE":
             raise self.error(f"command {w} is not supported", t)
         else:
             raise self.error(f"unknown command {w!r}; expected REPLACE, INSERT, APPEND, DELETE, "
@@ -1332,6 +1473,55 @@ class _Parser:
                 cmds[-1].routes.extend(routes)
             else:
                 cmds.extend(RouteInsert(r) for r in routes)
+
+    def xreplace(self) -> XReplace:
+        """``XREPLACE [LAST] N.f[index | M.g][.childField] BY value | O.h`` (docs/bifs-nodes.md;
+        GPAC dumps a last-element replace as ``XREPLACE LAST N.f``)."""
+        last = False
+        if self.is_word("LAST") and not self.is_punct(".", 1):
+            self.next()
+            last = True
+        name, node, _ = self.typed_ref("XREPLACE")
+        fd = self.field_ref(node, name, "XREPLACE")
+        cmd = XReplace(node.node_id, fd.name)
+        indexed = last
+        if last:
+            self._need_mf(fd, node)
+            cmd.index = -1
+        elif self.is_punct("["):
+            self._need_mf(fd, node)
+            indexed = True
+            if self.peek(1).kind == "word" and self.is_punct(".", 2):
+                self.next()
+                iname, inode, _ = self.typed_ref("XREPLACE index")
+                ifd = self.field_ref(inode, iname, "XREPLACE index")
+                cmd.index_node, cmd.index_field = inode.node_id, ifd.name
+                self.expect_punct("]", "closing the index")
+            else:
+                cmd.index = self.index()
+        vnode, vfd = node, fd
+        if fd.type == "MFNode" and self.is_punct("."):
+            # a field of the child at that index: its type comes from the child at a static
+            # index, else from the last child (as GPAC's decoder resolves it)
+            children = node.fields.get(fd.name) or []
+            k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
+            child = children[k] if -len(children) <= k < len(children) else None
+            if child is None:
+                raise self.error(f"XREPLACE {name}.{fd.name}: no child node there, its field "
+                                 f"cannot be resolved")
+            vfd = self.field_ref(child, f"{name}.{fd.name}[...]", "XREPLACE")
+            vnode, indexed = child, False
+            cmd.child_field = vfd.name
+        self.expect_keyword("BY")
+        if self.peek().kind == "word" and self.is_punct(".", 1):
+            fname, fnode, _ = self.typed_ref("XREPLACE source")
+            cmd.from_node = fnode.node_id
+            cmd.from_field = self.field_ref(fnode, fname, "XREPLACE source").name
+        elif indexed:
+            cmd.value = self._indexed_value(vfd, f"{vnode.type}.{vfd.name}[]")
+        else:
+            cmd.value = self.field_value(vfd, f"{vnode.type}.{vfd.name}")
+        return cmd
 
     def _need_mf(self, fd: nt.FieldDef, node: Node) -> None:
         if not fd.is_mf:
@@ -1349,8 +1539,13 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
+            # GPAC's dumps write the scene's PROTO list after "REPLACE SCENE BY" (suite:
+            # bifs-all_dec.bt), and so may a source (bifs-all-utf16.bt)
+            protos = []
+            while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
+                protos.append(self.proto_declaration())
             root = self.sf_node("SFTopNode", "REPLACE SCENE")
-            cmds.append(SceneReplace(root, []))
+            cmds.append(SceneReplace(root, [], False, protos))
             return
         if self.is_word("ROUTE"):
             self.next()

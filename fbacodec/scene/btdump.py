@@ -22,7 +22,8 @@ from .model import (BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace)
+                    ProtoDelete, ProtoDeleteAll, SceneReplace, XReplace)
+from ..bifs.coding import node_def_of
 
 from .bt import (_AUTO_NODE, _AUTO_ROUTE, _FAST_MF, _NAME, _RESERVED, BtDocument, _node_def,
                  _scene_es, auto_name)
@@ -43,6 +44,7 @@ class _Writer:
         self.route_name_ids: dict[str, int] = {}
         self.types: dict[int, str] = {}           # node ID -> type (commands in buffers)
         self.route_def_order: list[tuple[str, int]] = []
+        self.nodes_by_id: dict[int, Node] = {}    # node ID -> node (XReplace child fields)
         self.collect = lambda node, seen: None
 
     def route_name(self, route_id: int) -> str:
@@ -325,6 +327,7 @@ def write_bt(doc_or_stream: BtDocument | BifsStream, *, config: BifsConfig | Non
         seen.add(id(node))
         if node.node_id is not None:
             types[node.node_id] = node.type
+            w.nodes_by_id[node.node_id] = node
         for v in node.fields.values():
             if isinstance(v, Node):
                 collect(v, seen)
@@ -460,10 +463,52 @@ def _command_text(w: _Writer, c, types: dict[int, str], collect, body: list[str]
         elif isinstance(c, GlobalQuantizer):
             collect(c.node, set())
             w.node_text(c.node, 1, "GLOBALQP ")
+        elif isinstance(c, XReplace):
+            _xreplace_text(w, c, types, collect)
+        elif isinstance(c, ProtoDelete):
+            body.append(f" DELETEPROTO [{' '.join(str(i) for i in c.proto_ids)}]")
+        elif isinstance(c, ProtoDeleteAll):
+            body.append(" DELETEPROTO ALL")
         else:
             raise EncodeError(f"unknown command {type(c).__name__}")
     finally:
         w.lines = lines_before
+
+
+def _xreplace_text(w: "_Writer", c: XReplace, types: dict[int, str], collect) -> None:
+    """``XREPLACE [LAST] N.f[index | M.g][.childField] BY value | O.h`` (GPAC's form)."""
+    ntype = types.get(c.node)
+    if ntype is None:
+        raise EncodeError(f"XReplace on node ID {c.node}, which the scene never defines")
+    nd = nt.node_def(ntype)
+    if not nd.has_field(c.field):
+        raise EncodeError(f"node {ntype} has no field {c.field!r}")
+    fd = nd.field(c.field)
+    head = "XREPLACE LAST " if c.index == -1 else "XREPLACE "
+    head += f"{w.name_of(c.node)}.{c.field}"
+    indexed = c.index is not None or c.index_node is not None
+    if c.index_node is not None:
+        head += f"[{w.name_of(c.index_node)}.{c.index_field}]"
+    elif c.index is not None and c.index != -1:
+        head += f"[{c.index}]"
+    if c.child_field is not None:
+        children = w.nodes_by_id.get(c.node, Node(ntype)).fields.get(c.field) or []
+        k = c.index if c.index is not None and c.index >= 0 else -1
+        child = children[k] if -len(children) <= k < len(children) else None
+        if not isinstance(child, Node) or not node_def_of(child).has_field(c.child_field):
+            raise EncodeError(f"XReplace {ntype}.{c.field}: no child node with a field "
+                              f"{c.child_field!r} there")
+        fd = node_def_of(child).field(c.child_field)
+        head += f".{c.child_field}"
+        indexed = False
+    if c.from_node is not None:
+        w.lines.append(f" {head} BY {w.name_of(c.from_node)}.{c.from_field}")
+        return
+    _collect_value(c.value, collect)
+    if indexed:
+        fd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
+                         fd.dyn, fd.ndt, fd.default_text, fd.quant)
+    w.field_text(fd, c.value, 1, f"{head} BY ")
 
 
 def _collect_value(v: Any, collect) -> None:

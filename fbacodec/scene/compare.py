@@ -14,7 +14,44 @@ from typing import Any
 from ..bifs import nodetables as nt
 from .model import BifsStream, Node, ODUrl, Proto, Route, SFImage
 
-__all__ = ["diff", "scenes_equal", "diff_nodes"]
+__all__ = ["diff", "scenes_equal", "diff_nodes", "gpac_dump_view"]
+
+
+def gpac_dump_view(stream: BifsStream) -> BifsStream:
+    """The part of ``stream`` that GPAC's BT dumper prints (``MP4Box -bt``), to compare a
+    decode with a ``_dec.bt``.  GPAC's dumper cannot print an XReplace of an SF field (its
+    command field keeps position 0 and the dumper refuses an indexed replace of an SF field),
+    and an error ends the dump of that access unit: the XReplace and the commands after it in
+    its AU are not in the dump (suite: bifs-all AU 1400, ``XREPLACE MYMAT2.emissiveColor BY
+    MYMAT.emissiveColor`` and the INSERT after it).  Everything else is returned as is."""
+    from .model import AccessUnit, XReplace
+
+    types: dict[int, str] = {}
+
+    def collect(v, seen):
+        if isinstance(v, Node) and id(v) not in seen:
+            seen.add(id(v))
+            if v.node_id is not None and nt.is_known_node(v.type):
+                types[v.node_id] = v.type
+            for x in v.fields.values():
+                collect(x, seen)
+        elif isinstance(v, list):
+            for x in v:
+                collect(x, seen)
+
+    out = BifsStream(stream.config, timescale=stream.timescale)
+    for au in stream.access_units:
+        kept = []
+        for c in au.commands:
+            collect([getattr(c, k) for k in ("root", "node", "new", "value") if hasattr(c, k)],
+                    set())
+            nd = nt.node_def(types[c.node]) if isinstance(c, XReplace) and c.node in types \
+                else None
+            if nd is not None and nd.has_field(c.field) and not nd.field(c.field).is_mf:
+                break
+            kept.append(c)
+        out.access_units.append(AccessUnit(au.time, kept, au.is_rap))
+    return out
 
 
 class _Differ:

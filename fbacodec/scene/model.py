@@ -209,9 +209,45 @@ class NodeDeleteEx:
     node: int
 
 
+@dataclass(eq=False)
+class XReplace:
+    """Extended replace (extended update 7, docs/bifs-nodes.md): ``node.field`` (IN field),
+    for an MF field optionally one element of it, at ``index`` (0.., -1 = the last) or at the
+    index held by ``index_node.index_field`` (dynamic); for an MFNode field optionally
+    ``child_field``, a field of the child node at that index.  The new value is ``value``, or
+    is copied from ``from_node.from_field`` when ``from_node`` is set."""
+    node: int
+    field: str
+    value: Any = None
+    index: int | None = None
+    index_node: int | None = None
+    index_field: str | None = None
+    child_field: str | None = None
+    from_node: int | None = None
+    from_field: str | None = None
+
+
+@dataclass(eq=False)
+class ProtoInsert:
+    """ProtoListInsert (extended update 0): PROTOs added to the scene's PROTO list."""
+    protos: list[Proto] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class ProtoDelete:
+    """ProtoDelete (extended update 1): the PROTOs of these IDs are removed."""
+    proto_ids: list[int] = field(default_factory=list)
+
+
+@dataclass(eq=False)
+class ProtoDeleteAll:
+    """DeleteAllProtos (extended update 2)."""
+
+
 Command = Union[SceneReplace, NodeInsert, NodeDelete, NodeReplace, FieldReplace, IndexedValueInsert,
                 IndexedValueDelete, IndexedValueReplace, RouteInsert, RouteDelete, RouteReplace,
-                MultipleReplace, MultipleIndexedReplace, GlobalQuantizer, NodeDeleteEx]
+                MultipleReplace, MultipleIndexedReplace, GlobalQuantizer, NodeDeleteEx, XReplace,
+                ProtoInsert, ProtoDelete, ProtoDeleteAll]
 
 
 # --- stream ----------------------------------------------------------------------------------

@@ -26,6 +26,7 @@ from .compare import diff, scenes_equal          # re-exported for convenience
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
+                    ProtoDelete, ProtoDeleteAll, XReplace,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
                     SceneReplace, SFImage, ProtoField)
 from ..bifs.coding import node_def_of
@@ -63,6 +64,7 @@ class _Out:
     def __init__(self):
         self.written: set[int] = set()     # id() of DEF'd nodes already written (-> USE)
         self.types: dict[int, str] = {}    # node ID -> node type, for typed command values
+        self.nodes: dict[int, Node] = {}   # node ID -> node (XReplace child fields)
 
     def node(self, n: Node | None) -> Any:
         if n is None:
@@ -78,6 +80,7 @@ class _Out:
                 out["DEF"] = n.name
             self.written.add(id(n))
             self.types[n.node_id] = n.type
+            self.nodes[n.node_id] = n
         nd = nt.node_def(n.type)
         if n.script_fields:
             # a Script's own field declarations, in order (their values are in "fields")
@@ -178,6 +181,36 @@ class _Out:
                              for p, v in c.values.items()])
         elif isinstance(c, GlobalQuantizer):
             o["node"] = self.node(c.node)
+        elif isinstance(c, XReplace):
+            o.update(node=c.node, field=c.field)
+            if c.index is not None:
+                o["index"] = c.index
+            if c.index_node is not None:
+                o.update(index_node=c.index_node, index_field=c.index_field)
+            indexed = c.index is not None or c.index_node is not None
+            if c.child_field is not None:
+                # the child's type is stored: the JSON reader has no scene to find it in
+                t = self.types.get(c.node)
+                kids = self.nodes[c.node].fields.get(c.field) or [] if c.node in self.nodes \
+                    else []
+                k = c.index if c.index is not None and c.index >= 0 else -1
+                child = kids[k] if -len(kids) <= k < len(kids) else None
+                if not isinstance(child, Node) or not nt.is_known_node(child.type):
+                    raise EncodeError(f"XReplace on {t}.{c.field}: no child node there")
+                o.update(child_type=child.type, child_field=c.child_field)
+            if c.from_node is not None:
+                o.update(from_node=c.from_node, from_field=c.from_field)
+            elif c.child_field is not None:
+                cf = nt.node_def(o["child_type"])
+                if not cf.has_field(c.child_field):
+                    raise EncodeError(f"node {o['child_type']} has no field {c.child_field!r}")
+                o["value"] = self.value(cf.field(c.child_field).type, c.value)
+            else:
+                o["value"] = self.field_value(c.node, c.field, c.value, indexed=indexed)
+        elif isinstance(c, ProtoDelete):
+            o["proto_ids"] = list(c.proto_ids)
+        elif isinstance(c, ProtoDeleteAll):
+            pass
         else:
             raise EncodeError(f"unknown command {name}")
         return o
@@ -548,6 +581,46 @@ class _In:
             return MultipleReplace(nid, out)
         if name == "GlobalQuantizer":
             return GlobalQuantizer(self.node(d.get("node"), f"{path}.node", "SFWorldNode"))
+        if name == "XReplace":
+            nid = self.ref(d, "node", path)
+            fd = self.fdef(nid, d.get("field"), path)
+            c = XReplace(nid, fd.name)
+            if "index" in d:
+                c.index = self.int_(d["index"], f"{path}.index", "index (-1 = last)", -1, 65535)
+            if "index_node" in d:
+                c.index_node = self.ref(d, "index_node", path)
+                c.index_field = self.fdef(c.index_node, d.get("index_field"),
+                                          f"{path}.index_field").name
+            indexed = c.index is not None or c.index_node is not None
+            if (indexed or "child_field" in d) and not fd.is_mf:
+                raise self.err(f"{path}.field", f"{fd.name} is {fd.type}; an index or child "
+                                                f"field needs an MF field")
+            vfd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
+                              fd.dyn, fd.ndt, fd.default_text, fd.quant) if indexed else fd
+            if "child_field" in d:
+                ct = self.get(d, "child_type", path, str, "the child's node type")
+                if not nt.is_known_node(ct):
+                    raise self.err(f"{path}.child_type", f"unknown node type {ct!r}")
+                cf = d["child_field"]
+                if not isinstance(cf, str) or not nt.node_def(ct).has_field(cf):
+                    raise self.err(f"{path}.child_field", f"unknown field {cf!r} of node {ct}")
+                vfd = nt.node_def(ct).field(cf)
+                c.child_field = cf
+            if "from_node" in d:
+                c.from_node = self.ref(d, "from_node", path)
+                c.from_field = self.fdef(c.from_node, d.get("from_field"),
+                                         f"{path}.from_field").name
+            else:
+                if "value" not in d:
+                    raise self.err(path, "missing key 'value' (or 'from_node')")
+                c.value = self.value(vfd.type, d["value"], f"{path}.value", vfd.ndt)
+            return c
+        if name == "ProtoDelete":
+            ids = self.get(d, "proto_ids", path, list, "PROTO IDs")
+            return ProtoDelete([self.int_(x, f"{path}.proto_ids[{i}]", "PROTO ID", 0,
+                                          (1 << 31) - 1) for i, x in enumerate(ids)])
+        if name == "ProtoDeleteAll":
+            return ProtoDeleteAll()
         raise self.err(f"{path}.command", f"unknown command {name!r}")
 
 

@@ -373,6 +373,56 @@ def test_route_names_in_dumps_and_for_mp4box():
     assert ids(read_bt(text, mp4box=True)) == [1, 2]
 
 
+def test_gpac_dump_forms():
+    """Forms GPAC's dumps write (bifs-all_dec.bt, bifs-misc-hc-proto-depthgroup_dec.bt)."""
+    text = """EXTERNPROTO Proto0 [ exposedField MFNode _field0 [] exposedField SFFloat _field1 1 ]
+    ""lib.bt#GEOMETRY_PROTO""
+EXTERNPROTO Proto0 [ exposedField SFBool _field0 TRUE ] ""urn:inet:gpac:builtin:X""
+OrderedGroup { children [
+  Proto0 { _field0 [ Shape {} ] }
+  Proto0 { _field0 FALSE }
+  BitWrapper { buffer "data:application/octet-string;base64,AaK4" }
+  BitWrapper { buffer "data:application/octet-string;base64,dGVzdA==" }
+  Shape { geometry IndexedFaceSet2D { coord DEF C Coordinate2D { point [0 0 1 1 2 2] } } }
+] }
+AT 10 { MULTIPLEINDREPLACE C.point [ 0 BY -20 0 2 BY 50 50 ] }
+"""
+    doc = read_bt(text)
+    sr = doc.stream.access_units[0].commands[0]
+    assert [p.extern_urls for p in sr.protos] == [["lib.bt#GEOMETRY_PROTO"],
+                                                  ["urn:inet:gpac:builtin:X"]]
+    kids = sr.root.fields["children"]
+    # two PROTOs called Proto0: each instance takes the one whose interface fits its values
+    assert kids[0].proto is sr.protos[0] and kids[1].proto is sr.protos[1]
+    assert [k.fields["buffer"] for k in kids[2:4]] == ["\x01\xa2\xb8", "test"]
+    mir = doc.stream.access_units[1].commands[0]
+    assert mir.values == {0: (-20.0, 0.0), 2: (50.0, 50.0)}
+    # MP4Box's loader reads an even run of hex digits in a byte field as bytes (bifs-all.bt)
+    hexed = 'OrderedGroup { children [ BitWrapper { buffer "01A2B8" } ] }'
+    assert read_bt(hexed, mp4box=True).stream.access_units[0].commands[0].root \
+        .fields["children"][0].fields["buffer"] == "\x01\xa2\xb8"
+    assert read_bt(hexed).stream.access_units[0].commands[0].root \
+        .fields["children"][0].fields["buffer"] == "01A2B8"
+
+
+def test_replace_scene_with_protos_and_proto_commands():
+    text = """AT 0 { REPLACE SCENE BY PROTO A [ exposedField SFFloat w 1 ] { Shape {} }
+  OrderedGroup { children [ A {} ] } }
+AT 10 { INSERTPROTO [ PROTO B [] { Shape {} } ] DELETEPROTO [A 7] }
+AT 20 { DELETEPROTO ALL }
+"""
+    st = read_bt(text).stream
+    sr = st.access_units[0].commands[0]
+    assert [p.name for p in sr.protos] == ["A"] and sr.root.fields["children"][0].proto is \
+        sr.protos[0]
+    ins, dele = st.access_units[1].commands
+    assert [(p.name, p.proto_id) for p in ins.protos] == [("B", 2)] and dele.proto_ids == [1, 7]
+    assert type(st.access_units[2].commands[0]).__name__ == "ProtoDeleteAll"
+    with pytest.raises(ParseError, match="unknown node type 'A'"):
+        read_bt(text.replace("AT 20 { DELETEPROTO ALL }", "AT 20 { DELETEPROTO ALL "
+                                                            "INSERT AT N0.children[0] A {} }"))
+
+
 def test_numbers_booleans_and_mf_forms():
     doc = read_bt("# comment\nGroup { children [ # c\n"
                   " QuantizationParameter { isLocal true position3DQuant FALSE "

@@ -21,9 +21,11 @@ GPAC compatibility:
 * the list guard (``gpac_list_guard``, default = ``gpac_compat``): the end flags of MF lists of
   values (not MFNode) are not read (taken as "end") once the last byte of the AU has been
   fetched (next bit at offset 1..7 of the last byte), and reads past the end give 0 bits, as in
-  GPAC.  Node-list and MFNode end flags are read as any other bit.  **Empirical refinement of
-  §3.6** (docs/bifs-nodes.md): the guard only acts while no QuantizationParameter is active,
-  and only on lists of values.  That is the one rule consistent with all of GPAC's vectors:
+  GPAC.  Node-list and MFNode end flags are read as any other bit; a new node whose v1 node
+  type would be read inside the last byte is NULL (GPAC's node decoder reads nothing then).
+  **Empirical refinement of §3.6** (docs/bifs-nodes.md): the list guard only acts while no
+  QuantizationParameter is active, and only on lists of values.  That is the one rule
+  consistent with all of GPAC's vectors:
   ``fba_body`` AU 2 (an MFInt32 list, no QP; GPAC invents ``INSERT AT N0.children[0] NULL``)
   versus ``fba_face_qp`` and ``qp_normals`` (MF list end flags at offsets 2-3 of the last byte
   under a QP, which GPAC reads normally), the suite scenes ``bifs-media-imagetexture-no-od``,
@@ -54,8 +56,8 @@ Limits (robustness against hostile input; every violation raises a positioned
   ``MAX_ZERO_WIDTH_ELEMENTS`` plus the bits remaining (its elements may cost almost no bits);
 * strings/names are checked against the bits remaining;
 * unknown node codes, USE of undefined IDs, nodes outside the expected NDT, non-compliant QP14
-  states and PROTO/XReplace/3D-mesh features (:class:`~fbacodec.errors.UnsupportedError`) are
-  reported with the bit position.
+  states and unsupported features (PROTO interface quantisation, 3D mesh coding:
+  :class:`~fbacodec.errors.UnsupportedError`) are reported with the bit position.
 
 Predictive MF fields (§5): the decoder reads the isPredictive bit whenever the config has
 usePredictiveMFField and hands the field to :mod:`fbacodec.bifs.predictive`; the encoder's

@@ -77,7 +77,7 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx, XReplace,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
                     SceneReplace, SFImage, IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField,
-                    ProtoInsert)
+                    ProtoInsert, SourceText)
 
 __all__ = ["BtDocument", "read_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -179,12 +179,27 @@ class _Tok:
 
 # --- ID assignment ---------------------------------------------------------------------------
 
+def _next_available_id(taken) -> int:
+    """GPAC's scene graph's next available node ID: 1 in an empty graph, else the first gap
+    above the smallest ID in use (so IDs below it stay free: {3, 4, 6} gives 5)."""
+    if not taken:
+        return 1
+    ids = sorted(taken)
+    last = ids[0]
+    for i in ids[1:]:
+        if i > last + 1:
+            break
+        last = i
+    return last + 1
+
+
 def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
-                err, mp4box: bool = False) -> tuple[dict[str, int], dict[str, int]]:
+                err, mp4box: bool = False,
+                inserted: set[int] = frozenset()) -> tuple[dict[str, int], dict[str, int]]:
     """DEF name -> ID for nodes and for routes (see the module docstring).  ``mp4box``:
     MP4Box's BT loader rule instead (docs/bifs-nodes.md): one pass in text order, ``N<k>`` with
-    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the first free ID from
-    (IDs given so far) + 1."""
+    k >= 1 takes ID k+1 if free, any other name (``N0`` included) the scene graph's next
+    available ID (:func:`_next_available_id`)."""
     fixed = {}
     for name, num, tok in pragmas:
         if name in fixed and fixed[name] != num:
@@ -213,10 +228,7 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 if m and int(m.group(1)) >= 1 and int(m.group(1)) + 1 not in taken:
                     take(t.text, int(m.group(1)) + 1, t)
                     continue
-                num = len(out) + 1
-                while num in taken:
-                    num += 1
-                take(t.text, num, t)
+                take(t.text, _next_available_id(taken), t)
             return out
         for t in names:
             m = auto.match(t.text)
@@ -230,13 +242,48 @@ def _assign_ids(node_names: list[_Tok], route_names: list[_Tok], pragmas,
                 take(t.text, nxt, t)
         return out
 
+    def assign_routes_mp4box() -> dict[str, int]:
+        # MP4Box's loader (docs/bifs-nodes.md): a name met again keeps its ID; the name of an
+        # INSERT ROUTE DEF of the form R<k> (k >= 1) takes k+1 if no route has it; any other
+        # takes the next route ID: max scene route ID + 1 until an inserted route set the
+        # "max defined" ID, then that maximum + 1
+        out: dict[str, int] = {}
+        used: set[int] = set()
+        scene_max = max_defined = 0
+        for t in names_fixed(route_names, out, used):
+            if t.text in out:
+                continue
+            num = 0
+            m = re.match(r"R([0-9]{1,9})", t.text) if t.pos in inserted else None
+            if m and int(m.group(1)) and int(m.group(1)) + 1 not in used:
+                num = int(m.group(1)) + 1
+            elif max_defined:
+                max_defined += 1
+                num = max_defined
+            else:
+                num = scene_max + 1
+            out[t.text] = num
+            used.add(num)
+            if t.pos in inserted:
+                max_defined = max(max_defined, num)
+            else:
+                scene_max = max(scene_max, num)
+        return out
+
+    def names_fixed(names: list[_Tok], out: dict[str, int], used: set[int]) -> list[_Tok]:
+        for t in names:
+            if t.text in fixed:
+                out[t.text] = fixed[t.text]
+                used.add(fixed[t.text])
+        return names
+
     # routes: MP4Box numbers DEF'd routes in order of appearance whatever their names (suite
-    # scene bifs-command-delete-route: its only route, "R1", gets ID 1): so does mp4box=True.
-    # GPAC's dumps name the route of ID k R<k-1> whatever the order (suite:
-    # bifs-command-animated-osmo4logo_dec.bt, whose first route, ID 2, is R1): the default
-    # reading takes R<k> = ID k+1, as for nodes
-    return (assign(node_names, _AUTO_NODE, "node"),
-            assign(route_names, _NO_AUTO if mp4box else _AUTO_ROUTE, "route"))
+    # scene bifs-command-delete-route: its only route, "R1", gets ID 1); mp4box=True follows
+    # MP4Box's loader (assign_routes_mp4box). GPAC's dumps name the route of ID k R<k-1>
+    # whatever the order (suite: bifs-command-animated-osmo4logo_dec.bt, whose first route,
+    # ID 2, is R1): the default reading takes R<k> = ID k+1, as for nodes
+    routes = assign_routes_mp4box() if mp4box else assign(route_names, _AUTO_ROUTE, "route")
+    return assign(node_names, _AUTO_NODE, "node"), routes
 
 
 # --- parser ----------------------------------------------------------------------------------
@@ -276,6 +323,8 @@ class _Parser:
         self.pos = 0                                # where the next token not in buf starts
         self.buf: list[_Tok] = []                   # look-ahead tokens, buf[0] the current one
         self.defined: dict[str, Node] = {}          # DEF name -> the current Node of that name
+        self.def_types: dict[str, list[tuple[int, str]]] = {}   # DEF name -> (pos, node type)
+        self.forward: dict[str, Node] = {}          # USE'd before its DEF: the Node to fill
         self.scope: set[str] = set()                # names DEF'd in the current command
         self.depth = 0
         self.nodes = 0
@@ -330,6 +379,11 @@ class _Parser:
         if c in "{}[]" or (c == "." and not (pos + 1 < self.n and text[pos + 1].isdigit())):
             return _Tok("punct", c, pos, pos + 1)
         if c == '"':
+            if pos and text[pos - 1] not in _TOKEN_BOUNDARY:
+                # a quote glued to a word ('x.mp4"'): GPAC reads on to the end of the line
+                # with quotes only toggling (_gpac_word), not to a closing quote
+                value, end = _gpac_word(text, pos)
+                return _Tok("str", value, pos, end)
             m = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, pos)
             if m is None:
                 raise self.error("unterminated string", _Tok("str", "", pos, pos))
@@ -375,10 +429,12 @@ class _Parser:
         first, by one regular-expression pass over the text) and the ids pragma."""
         node_names: list[_Tok] = []
         route_names: list[_Tok] = []
+        inserted: set[int] = set()          # positions of the names of INSERT ROUTE DEF
         pragmas: list[tuple[str, int, _Tok]] = []
         distinct: set[str] = set()
         text, n, pos = self.text, self.n, 0
-        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1}   # next occurrence (str.find)
+        ahead = {'"': -1, "#": -1, "DEF": -1, "PROTO": -1, "USE": -1}   # next occurrence
+        defs_seen: set[str] = set()
         while True:
             for key, at in ahead.items():
                 if at < pos:
@@ -388,6 +444,9 @@ class _Parser:
             if i >= n:
                 break
             if text[i] == '"':
+                if i and text[i - 1] not in _TOKEN_BOUNDARY:   # inside a GPAC word (below)
+                    pos = _gpac_word(text, i)[1]
+                    continue
                 sm = (_MP4BOX_STRING_RE if self.gpac_strings else _STRING_RE).match(text, i)
                 if sm is None:
                     raise self.error("unterminated string", _Tok("str", "", i, i))
@@ -421,19 +480,31 @@ class _Parser:
             name = self.scan(pos)
             if name.kind != "word":
                 continue
+            if text.startswith("USE", i):
+                # MP4Box gives a name USE'd before its DEF its ID where the USE is (its loader
+                # makes a placeholder node there); the default reading numbers by DEFs only
+                if self.mp4box and name.text not in defs_seen:
+                    defs_seen.add(name.text)
+                    node_names.append(name)
+                continue
             nxt = self.scan(name.end)
+            if nxt.kind == "word" and nxt.text != "ROUTE":
+                self.def_types.setdefault(name.text, []).append((name.pos, nxt.text))
+            defs_seen.add(name.text)
             # "DEF R ROUTE ..." or GPAC's "INSERT ROUTE DEF R ..." name a route
             before = text[max(0, i - 40):i].rstrip()
             after_route = before.endswith("ROUTE") and (len(before) == 5 or
                                                         before[-6] in _TOKEN_BOUNDARY)
             is_route = (nxt.kind == "word" and nxt.text == "ROUTE") or after_route
             (route_names if is_route else node_names).append(name)
+            if after_route:
+                inserted.add(name.pos)
             if name.text not in distinct:
                 distinct.add(name.text)
                 if len(distinct) > self.limits.max_def_names:
                     raise self.limit("max_def_names", len(distinct), "DEF names", name)
         return _assign_ids(node_names, route_names, pragmas, lambda msg, tok: self.error(msg, tok),
-                           self.mp4box)
+                           self.mp4box, inserted)
 
     # token helpers
     def peek(self, ahead: int = 0) -> _Tok:
@@ -570,15 +641,16 @@ class _Parser:
             if t.kind != "str":
                 raise self.expected(f"a script string ({what})")
             self.next()
-            return t.text
+            return SourceText(t.text, self.source, self.line_col(t.pos)[0])
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:
-        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1]."""
+        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1].  ``$AARRGGBB`` (8 digits)
+        keeps the last three bytes (suite: bifs-all ``$FFAA00FF`` is dumped 0.666667 0 1)."""
         t = self.next()
-        if not re.fullmatch(r"\$[0-9A-Fa-f]{6}", t.text):
+        if not re.fullmatch(r"\$(?:[0-9A-Fa-f]{2})?[0-9A-Fa-f]{6}", t.text):
             raise self.expected(f"a colour $RRGGBB ({what})", t)
-        v = int(t.text[1:], 16)
+        v = int(t.text[1:], 16) & 0xFFFFFF
         return tuple(to_float32(((v >> sh) & 0xFF) / 255.0) for sh in (16, 8, 0))
 
     def command_buffer(self, what: str) -> list:
@@ -776,10 +848,9 @@ class _Parser:
         if t.text == "USE":
             self.next()
             nt_ = self.expect_word(f"a DEF name after USE ({what})")
-            node = self.defined.get(nt_.text)
+            node = self.defined.get(nt_.text) or self.forward.get(nt_.text)
             if node is None:
-                raise self.error(f"USE of undefined name {nt_.text!r}; expected a name DEF'd "
-                                 f"before", nt_)
+                node = self.forward_use(nt_)
             if node.proto is None and not _node_in_ndt(node.type, ndt):
                 raise self.error(f"node {node.type} (USE {nt_.text}) is not valid in {what} "
                                  f"(expects {ndt})", nt_)
@@ -795,7 +866,10 @@ class _Parser:
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
         proto = self._instance_proto(t.text)
-        if proto is not None:
+        ahead = self.forward.pop(name_tok.text, None) if name_tok is not None else None
+        if ahead is not None and ahead.type == t.text and not self.proto_stack:
+            node, nd = ahead, _node_def(ahead)        # the node a USE before this DEF made
+        elif proto is not None:
             node, nd = Node(t.text, proto=proto), proto_node_def(proto)
         elif not nt.is_known_node(t.text):
             raise self.error(f"unknown node type {t.text!r} ({what}); expected one of "
@@ -818,14 +892,22 @@ class _Parser:
                 node.node_id = self.node_ids[name]
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+            # known before its fields, as in GPAC's loader: a USE inside the node's own
+            # subtree is that node (a cyclic graph, suite: bifs-misc-cyclic-graph)
+            self.defined[name] = node
+            self.scope.add(name)
         self.nodes += 1
         if self.nodes > self.limits.max_nodes:
             raise self.limit("max_nodes", self.nodes, "nodes", t)
         self.depth += 1
         if self.depth > self.limits.max_depth:
             raise self.limit("max_depth", self.depth, "nodes nested deeper than max_depth", t)
-        self.expect_punct("{", f"after node type {t.text}")
-        while True:
+        # MP4Box reads a node type without '{' as the node with all fields default (suite:
+        # bifs-3D-positioning-gravity, "USE B Shape ]")
+        braced = self.peek().kind == "punct" and self.peek().text == "{"
+        if braced:
+            self.next()
+        while braced:
             ft = self.peek()
             if ft.kind == "punct" and ft.text == "}":
                 self.next()
@@ -858,9 +940,26 @@ class _Parser:
             if (t.text, fd.name) in _BYTE_FIELDS and isinstance(node.fields[fd.name], str):
                 node.fields[fd.name] = self._byte_string(node.fields[fd.name], ft)
         self.depth -= 1
-        if name_tok is not None:
-            self.defined[name_tok.text] = node
-            self.scope.add(name_tok.text)
+        return node
+
+    def forward_use(self, name_tok: _Tok) -> Node:
+        """``USE name`` before ``DEF name``: GPAC's loader accepts it (a placeholder node that
+        the DEF later replaces everywhere), so the USE is the node DEF'd further on, of the type
+        named there (suite: bifs-keynavigator, ``right USE KN2`` before ``DEF KN2``)."""
+        name = name_tok.text
+        later = [typ for pos, typ in self.def_types.get(name, ()) if pos > name_tok.pos]
+        if self.proto_stack or not later or name not in self.node_ids:
+            raise self.error(f"USE of undefined name {name!r}; expected a name DEF'd before",
+                             name_tok)
+        proto = self.protos.get(later[0])
+        if proto is None and not nt.is_known_node(later[0]):
+            raise self.error(f"USE {name}: its DEF names an unknown node type {later[0]!r}",
+                             name_tok)
+        node = Node(later[0], proto=proto)
+        node.node_id = self.node_ids[name]
+        m = _AUTO_NODE.match(name)
+        node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
+        self.forward[name] = node
         return node
 
     def _byte_string(self, text: str, tok: _Tok) -> str:
@@ -1022,6 +1121,9 @@ class _Parser:
             first_root_tok = first_root_tok or t
             roots.append(self.node(None, "the scene"))
         self.parse_deferred_buffers()
+        for name in self.forward:       # the DEF after the USE was not read as predicted
+            raise self.error(f"USE of {name!r} before its DEF, which does not define a "
+                             f"{self.forward[name].type} where the text said", self.scan(0))
         top_routes = self.pending_routes + top_routes
         self.pending_routes = []
         root = None
@@ -1038,7 +1140,17 @@ class _Parser:
                                      first_root_tok)
                 root = Node("Group", {"children": roots})     # VRML: several roots -> a Group
         stream = doc.stream
-        if root is not None or top_routes:
+        # MP4Box's BT loader opens AU 0 with a SceneReplace whatever the file holds, so a file
+        # without a scene node still codes one with a NULL root (suite: bifs-remoteiod, an IOD
+        # only), unless an AT 0 block replaces the scene itself or the scene stream is imported
+        # (an ES_Descriptor with a muxInfo: a wrapper); an empty text stays an empty stream
+        scene_at_0 = any(isinstance(c, SceneReplace) for au in aus if au.time == 0
+                         for c in au.commands)
+        es = _scene_es(doc.iod) if doc.iod is not None else None
+        imported = es is not None and _ci(es, "muxInfo") is not None
+        empty = doc.iod is None and not aus
+        if root is not None or top_routes or self.scene_protos or not (
+                scene_at_0 or imported or empty):
             stream.access_units.append(AccessUnit(
                 0, [SceneReplace(root, top_routes, False, self.scene_protos)], True))
         stream.access_units.extend(aus)
@@ -1155,30 +1267,13 @@ class _Parser:
         if extern:
             fd = nt.FieldDef("url", "MFURL", "field", 0, 0, None, None, None, None, "", None)
             a = self.peek()
-            raw = self.text
-            close = raw.find('""', a.pos + 2, raw.find("\n", a.pos) % (len(raw) + 1)) \
-                if a.kind == "str" and not a.text and raw.startswith('""', a.pos) else -1
-            if close > a.pos + 2 and '"' not in raw[a.pos + 2:close]:
-                # GPAC writes (and reads) ""od:20"" / ""urn:..."" / ""lib.bt#NAME"": the URL
-                # between two empty strings, taken as raw text ('.' and '#' included; suite:
-                # bifs-all_dec.bt, ""bifs-externproto-nood-lib.bt#GEOMETRY_PROTO"")
+            if a.kind == "str" and a.end < self.n and self.text[a.end] not in _TOKEN_BOUNDARY:
+                # GPAC writes (and reads) ""od:20"" / ""lib.bt#NAME"": one word in which
+                # quotes only toggle quoting (_gpac_word)
+                w, end = _gpac_word(self.text, a.pos)
                 self.buf.clear()
-                self.pos = close + 2
-                w = raw[a.pos + 2:close]
+                self.pos = end
                 proto.extern_urls = [ODUrl(self._od_id(a, w[3:], "EXTERNPROTO url", True))
-                                     if w[:3].lower() == "od:" else w]
-                self._declare(proto)
-                return proto
-            b, c = self.peek(1), self.peek(2)
-            if a.kind == "str" and not a.text and b.kind == "word" and c.kind == "str" \
-                    and not c.text and a.end == b.pos and b.end == c.pos:
-                # GPAC writes (and reads) ""od:20"" / ""urn:..."": the URL between two
-                # empty strings
-                self.next()
-                self.next()
-                self.next()
-                w = b.text
-                proto.extern_urls = [ODUrl(self._od_id(b, w[3:], "EXTERNPROTO url", True))
                                      if w[:3].lower() == "od:" else w]
             else:
                 proto.extern_urls = (self.mf_value("MFURL", f"EXTERNPROTO {nt_.text} url")
@@ -1306,14 +1401,20 @@ class _Parser:
             rap = True
         self.expect_keyword("AT")
         t = self.peek()
-        if t.kind != "num" or not _INT.match(t.text):
-            raise self.expected("an integer time after AT")
-        self.next()
-        time = self.int_text(t)
+        if t.kind == "word" and re.fullmatch(r"D[0-9]{1,19}", t.text):
+            # "AT D<t>": t after the previous AT block (MP4Box's loader; suite: bifs-all.bt)
+            self.next()
+            time = getattr(self, "last_at_time", 0) + int(t.text[1:])
+        else:
+            if t.kind != "num" or not _INT.match(t.text):
+                raise self.expected("an integer time after AT")
+            self.next()
+            time = self.int_text(t)
         if time < 0:
             raise self.error("negative AT time", t)
         if time >= 1 << 63:
             raise self.error(f"AT time {t.text} does not fit 63 bits", t)
+        self.last_at_time = time
         if self.is_word("IN"):
             # the block belongs to the stream of that ES_ID: the main scene stream's (the
             # IOD's first scene ES_Descriptor, ES_ID 1 without one) is read, another stream's
@@ -1539,8 +1640,8 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
-            # GPAC's dumps write the scene's PROTO list after "REPLACE SCENE BY" (suite:
-            # bifs-all_dec.bt), and so may a source (bifs-all-utf16.bt)
+            # MP4Box's loader reads the PROTOs the new scene declares before its root (and
+            # GPAC's dumps write them there: bifs-all_dec.bt)
             protos = []
             while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
                 protos.append(self.proto_declaration())
@@ -1644,6 +1745,14 @@ class _Parser:
         if t.kind == "num":
             self.next()
             return self.int_text(t) if _INT.match(t.text) else float(t.text)
+        if t.kind == "str" and t.end < self.n and self.text[t.end] not in _TOKEN_BOUNDARY:
+            # a string glued to more text ('""http://x.mp4"', suite:
+            # bifs-timeline-mediacontrol-http): MP4Box reads a descriptor value as one word
+            # in which quotes only toggle quoting, up to a blank or the end of the line
+            value, end = _gpac_word(self.text, t.pos)
+            self.buf.clear()
+            self.pos = end
+            return value
         if t.kind == "str":
             self.next()
             return t.text
@@ -1666,6 +1775,27 @@ class _Parser:
             self.next()
             return t.text
         raise self.expected(f"a value for {key}")
+
+
+def _gpac_word(text: str, pos: int) -> tuple[str, int]:
+    """(value, end) of the word at ``pos`` as GPAC's BT loader reads descriptor values and
+    keywords: a quote toggles quoting and is dropped; outside quotes a blank, ``{ } [ ] ,``
+    ends the word; the end of the line always does."""
+    out = []
+    quoted = False
+    i, n = pos, len(text)
+    while i < n:
+        c = text[i]
+        if c in "\r\n":
+            break
+        if c == '"':
+            quoted = not quoted
+        elif not quoted and c in " \t{}[],":
+            break
+        else:
+            out.append(c)
+        i += 1
+    return "".join(out), i
 
 
 def _vectors(a: np.ndarray) -> list[tuple]:

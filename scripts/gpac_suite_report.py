@@ -8,8 +8,7 @@ For every scene ``X`` of the suite's ``manifest.json``:
   vectors: same nodes, fields (defaults allowed to be omitted), node IDs, routes and commands at
   the same times; floats within GPAC's printed precision (6 significant digits); the decode is
   first cut to what GPAC's dumper can print (``compare.gpac_dump_view``).  Scenes without
-  ``X_dec.bt`` are not checkable (``bifs-remoteiod``'s shows only the IOD: its track is not
-  listed there, so its decode differs from the dump's empty stream).
+  ``X_dec.bt`` are not checkable.
 * **encode**: ``X.bt`` is encoded and compared byte for byte with ``X.media`` (every AU, its
   CTS) and ``X.info`` (the BIFSConfig); first plainly, then, where the plain encoding differs,
   read with MP4Box's node numbering (``read_bt(mp4box=True)``) and encoded with

@@ -406,7 +406,8 @@ class BifsEncoder:
                 w.write(int(cmd.child_field is not None), 1)
                 if cmd.child_field is not None:
                     # the child that gives the field table: as the decoder resolves it
-                    children = target.fields.get(f.name) or []
+                    children = target.fields.get(f.name)
+                    children = children if isinstance(children, list) else []
                     k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
                     child = children[k] if -len(children) <= k < len(children) else None
                     if not isinstance(child, Node):

@@ -492,7 +492,8 @@ def _xreplace_text(w: "_Writer", c: XReplace, types: dict[int, str], collect) ->
     elif c.index is not None and c.index != -1:
         head += f"[{c.index}]"
     if c.child_field is not None:
-        children = w.nodes_by_id.get(c.node, Node(ntype)).fields.get(c.field) or []
+        children = w.nodes_by_id.get(c.node, Node(ntype)).fields.get(c.field)
+        children = children if isinstance(children, list) else []
         k = c.index if c.index is not None and c.index >= 0 else -1
         child = children[k] if -len(children) <= k < len(children) else None
         if not isinstance(child, Node) or not node_def_of(child).has_field(c.child_field):

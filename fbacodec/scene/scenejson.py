@@ -191,8 +191,8 @@ class _Out:
             if c.child_field is not None:
                 # the child's type is stored: the JSON reader has no scene to find it in
                 t = self.types.get(c.node)
-                kids = self.nodes[c.node].fields.get(c.field) or [] if c.node in self.nodes \
-                    else []
+                kids = self.nodes[c.node].fields.get(c.field) if c.node in self.nodes else []
+                kids = kids if isinstance(kids, list) else []
                 k = c.index if c.index is not None and c.index >= 0 else -1
                 child = kids[k] if -len(kids) <= k < len(kids) else None
                 if not isinstance(child, Node) or not nt.is_known_node(child.type):

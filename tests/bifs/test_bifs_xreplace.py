@@ -174,3 +174,25 @@ def test_new_node_inside_the_last_byte_is_null_for_gpac():
     g = [au for au in gpac.access_units if au.time == 1800][0].commands
     assert isinstance(g[-2], FieldReplace) and (g[-2].field, g[-2].value) == ("lineProps", None)
     assert len(g) == len([au for au in intended.access_units if au.time == 1800][0].commands) + 1
+
+
+def test_damaged_extended_updates_never_crash():
+    """Every truncation and every single-bit flip of the XReplace/PROTO command AU decodes or
+    raises a typed error (FbaCodecError), never another exception."""
+    from fbacodec.bifs.codec import BifsDecoder
+    from fbacodec.errors import FbaCodecError
+    st = _doc().stream
+    es = encode_stream(st)
+    cfg = decode_bifs_config(es.dsi, es.oti)
+    au0, au1 = es.payloads[0], es.payloads[1]
+    cases = [au1[:n] for n in range(len(au1))]
+    cases += [bytes(b ^ (0x80 >> (i % 8)) if j == i // 8 else b for j, b in enumerate(au1))
+              for i in range(8 * len(au1))]
+    for data in cases:
+        for compat in (False, True):
+            dec = BifsDecoder(cfg, gpac_compat=compat)
+            dec.decode_au(au0)
+            try:
+                dec.decode_au(data, 100)
+            except FbaCodecError:
+                pass

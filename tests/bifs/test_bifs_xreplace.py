@@ -109,15 +109,11 @@ def test_xreplace_bits():
 
 def test_bt_and_json_writers_round_trip():
     st = _doc().stream
-    # PROTO declarations are not written yet (refused); without them the rest round-trips
-    for au in st.access_units:
-        au.commands = [c for c in au.commands if not isinstance(c, ProtoInsert)]
-    st.access_units[0].commands[0].protos = []
-    root = st.access_units[0].commands[0].root
-    root.fields["children"] = root.fields["children"][:-1]      # the PROTO instance
     text = write_bt(st)
-    assert "XREPLACE TR.children[SW.whichChoice].enabled BY FALSE" in text
+    assert "XREPLACE TR.children[SW.whichChoice].enabled BY false" in text.replace("FALSE",
+                                                                                   "false")
     assert "XREPLACE LAST C.point BY 7 7" in text and "DELETEPROTO ALL" in text
+    assert "INSERTPROTO [" in text
     back = read_bt(text).stream
     assert diff(st, back, names=False, config=False) is None
     assert diff(st, scene_from_json(scene_to_json(st))[0], names=False, config=False) is None

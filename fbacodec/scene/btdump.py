@@ -9,6 +9,7 @@ are described there.
 
 from __future__ import annotations
 
+import base64
 import re
 import warnings
 from typing import Any, Iterable
@@ -25,8 +26,8 @@ from .model import (IS, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer, P
                     NodeInsert, NodeReplace, ODUrl, ProtoDelete, ProtoDeleteAll, ProtoInsert, Route,
                     RouteDelete, RouteInsert, RouteReplace, SceneReplace, XReplace)
 
-from .bt import (_AUTO_NODE, _AUTO_ROUTE, _FAST_MF, _NAME, _RESERVED, BtDocument, _node_def,
-                 _scene_es, auto_name)
+from .bt import (_AUTO_NODE, _AUTO_ROUTE, _BYTE_FIELDS, _FAST_MF, _NAME, _RESERVED, BtDocument,
+                 _node_def, _scene_es, auto_name)
 
 __all__ = ["write_bt", "sf_text", "mf_text", "config_iod"]
 
@@ -209,6 +210,10 @@ class _Writer:
                 continue
             if not nd.has_field(fname):
                 raise EncodeError(f"node {node.type} has no field {fname!r}")
+            if (node.type, fname) in _BYTE_FIELDS and isinstance(value, str) and value:
+                # bytes, written as GPAC dumps them (a data: URL; the reader decodes it)
+                value = "data:application/octet-string;base64," + \
+                    base64.b64encode(value.encode("utf-8")).decode("ascii")
             self.field_text(nd.field(fname), value, indent + 1, f"{fname} ")
         self.lines.append(f"{pad}}}")
 

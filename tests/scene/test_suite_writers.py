@@ -164,8 +164,12 @@ def test_proto_dump_layout_is_mp4box(name):
     node fields last), instances and routes come out in the order and spelling of MP4Box's
     ``-bt`` dump of the same stream."""
     st = decoded_or_skip(name)
+    dump = (GPAC_SUITE / f"{name}_dec.bt").read_bytes().decode("utf-8", "replace")
+    if not re.search(r"^(EXTERN)?PROTO ", dump, re.M):
+        # bifs-all, bifs-all-utf16: the PROTO lists follow "REPLACE SCENE BY" in AT blocks
+        pytest.skip("no top-level PROTO list to compare (_layout reads those)")
     ours = _layout(write_bt(st, config=st.config))
-    theirs = _layout((GPAC_SUITE / f"{name}_dec.bt").read_bytes().decode("utf-8", "replace"))
+    theirs = _layout(dump)
     if name in LAYOUT_DIFFERS:
         assert ours != theirs, f"{name} now matches: drop it from LAYOUT_DIFFERS"
         return

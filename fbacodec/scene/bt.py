@@ -893,8 +893,11 @@ class _Parser:
                 if name not in ids:
                     ids[name] = len(ids) + 1
                 node.node_id = ids[name]
-            else:
+            elif name in self.node_ids:
                 node.node_id = self.node_ids[name]
+            else:       # defensive: the pre-pass and the parser disagree on the text
+                raise self.error(f"DEF {name!r} where the pre-pass saw none (a string or "
+                                 f"comment read two ways?)", name_tok)
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
             # known from its DEF on, as in GPAC's loader: a USE inside its own fields makes a

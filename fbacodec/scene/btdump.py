@@ -9,6 +9,7 @@ are described there.
 
 from __future__ import annotations
 
+import base64
 import re
 import warnings
 from typing import Any, Iterable
@@ -22,11 +23,11 @@ from ..bifs.coding import node_def_of, proto_node_def
 from .model import (IS, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer, Proto,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
-                    NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace)
+                    NodeInsert, NodeReplace, ODUrl, ProtoDelete, ProtoDeleteAll, ProtoInsert, Route,
+                    RouteDelete, RouteInsert, RouteReplace, SceneReplace, XReplace)
 
-from .bt import (_AUTO_NODE, _AUTO_ROUTE, _FAST_MF, _NAME, _RESERVED, BtDocument, _node_def,
-                 _scene_es, auto_name)
+from .bt import (_AUTO_NODE, _AUTO_ROUTE, _BYTE_FIELDS, _FAST_MF, _NAME, _RESERVED, BtDocument,
+                 _node_def, _scene_es, auto_name)
 
 __all__ = ["write_bt", "sf_text", "mf_text", "config_iod"]
 
@@ -209,6 +210,10 @@ class _Writer:
                 continue
             if not nd.has_field(fname):
                 raise EncodeError(f"node {node.type} has no field {fname!r}")
+            if (node.type, fname) in _BYTE_FIELDS and isinstance(value, str) and value:
+                # bytes, written as GPAC dumps them (a data: URL; the reader decodes it)
+                value = "data:application/octet-string;base64," + \
+                    base64.b64encode(value.encode("utf-8")).decode("ascii")
             self.field_text(nd.field(fname), value, indent + 1, f"{fname} ")
         self.lines.append(f"{pad}}}")
 
@@ -597,10 +602,56 @@ def _command_text(w: _Writer, c, body: list[str]) -> None:
         elif isinstance(c, GlobalQuantizer):
             collect(c.node, set())
             w.node_text(c.node, 1, "GLOBALQP ")
+        elif isinstance(c, XReplace):
+            _xreplace_text(w, c, collect)
+        elif isinstance(c, ProtoInsert):
+            body.append(" INSERTPROTO [")
+            for p in c.protos:
+                w.proto_text(p, 2)
+            body.append(" ]")
+        elif isinstance(c, ProtoDelete):
+            body.append(f" DELETEPROTO [{' '.join(str(i) for i in c.proto_ids)}]")
+        elif isinstance(c, ProtoDeleteAll):
+            body.append(" DELETEPROTO ALL")
         else:
             raise EncodeError(f"unknown command {type(c).__name__}")
     finally:
         w.lines = lines_before
+
+
+def _xreplace_text(w: "_Writer", c: XReplace, collect) -> None:
+    """``XREPLACE [LAST] N.f[index | M.g][.childField] BY value | O.h`` (GPAC's form)."""
+    nd = w.def_of(c.node)
+    if not nd.has_field(c.field):
+        raise EncodeError(f"node {w.types[c.node].type} has no field {c.field!r}")
+    fd = nd.field(c.field)
+    head = "XREPLACE LAST " if c.index == -1 else "XREPLACE "
+    head += f"{w.name_of(c.node)}.{c.field}"
+    indexed = c.index is not None or c.index_node is not None
+    if c.index_node is not None:
+        head += f"[{w.name_of(c.index_node)}.{c.index_field}]"
+    elif c.index is not None and c.index != -1:
+        head += f"[{c.index}]"
+    if c.child_field is not None:
+        # the child whose field table the index resolves to: as the decoder and the reader
+        children = w.types[c.node].fields.get(c.field)
+        children = children if isinstance(children, list) else []
+        k = c.index if c.index is not None and c.index >= 0 else -1
+        child = children[k] if -len(children) <= k < len(children) else None
+        if not isinstance(child, Node) or not node_def_of(child).has_field(c.child_field):
+            raise EncodeError(f"XReplace {w.types[c.node].type}.{c.field}: no child node with a "
+                              f"field {c.child_field!r} there")
+        fd = node_def_of(child).field(c.child_field)
+        head += f".{c.child_field}"
+        indexed = False
+    if c.from_node is not None:
+        w.lines.append(f" {head} BY {w.name_of(c.from_node)}.{c.from_field}")
+        return
+    _collect_value(c.value, collect)
+    if indexed:
+        fd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
+                         fd.dyn, fd.ndt, fd.default_text, fd.quant)
+    w.field_text(fd, c.value, 1, f"{head} BY ")
 
 
 def _collect_value(v: Any, collect) -> None:

@@ -27,7 +27,8 @@ from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuan
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
                     MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, ProtoField, IS, Proto)
+                    SceneReplace, SFImage, ProtoField, IS, Proto, ProtoDelete, ProtoDeleteAll,
+                    ProtoInsert, XReplace)
 from ..bifs.coding import node_def_of, proto_node_def
 from ..bifs.script import SCRIPT_EVENTS, empty_default_text
 
@@ -223,9 +224,44 @@ class _Out:
                              for p, v in c.values.items()])
         elif isinstance(c, GlobalQuantizer):
             o["node"] = self.node(c.node)
+        elif isinstance(c, XReplace):
+            o.update(node=c.node, field=c.field)
+            if c.index is not None:
+                o["index"] = c.index
+            if c.index_node is not None:
+                o.update(index_node=c.index_node, index_field=c.index_field)
+            indexed = c.index is not None or c.index_node is not None
+            if c.child_field is not None:
+                o["child_field"] = c.child_field
+            if c.from_node is not None:
+                o.update(from_node=c.from_node, from_field=c.from_field)
+            elif c.child_field is not None:
+                child = _xreplace_child(self.types.get(c.node), c.field, c.index)
+                if child is None or not node_def_of(child).has_field(c.child_field):
+                    raise EncodeError(f"XReplace on node {c.node}.{c.field}: no child node with "
+                                      f"a field {c.child_field!r} there")
+                o["value"] = self.value(node_def_of(child).field(c.child_field).type, c.value)
+            else:
+                o["value"] = self.field_value(c.node, c.field, c.value, indexed=indexed)
+        elif isinstance(c, ProtoInsert):
+            o["protos"] = [self.proto(p) for p in c.protos]
+        elif isinstance(c, ProtoDelete):
+            o["proto_ids"] = list(c.proto_ids)
+        elif isinstance(c, ProtoDeleteAll):
+            pass
         else:
             raise EncodeError(f"unknown command {name}")
         return o
+
+
+def _xreplace_child(node: Node | None, fname: str, index: int | None) -> Node | None:
+    """The child of ``node.fname`` an XReplace's child field belongs to: at a static index, else
+    the last one (as the BIFS decoder resolves it, docs/bifs-nodes.md)."""
+    kids = node.fields.get(fname) if node is not None else None
+    kids = kids if isinstance(kids, list) else []
+    k = index if index is not None and index >= 0 else -1
+    child = kids[k] if -len(kids) <= k < len(kids) else None
+    return child if isinstance(child, Node) else None
 
 
 def _mf_floats_json(sft: str, v) -> list | None:
@@ -812,6 +848,53 @@ class _In:
             return MultipleReplace(nid, out)
         if name == "GlobalQuantizer":
             return GlobalQuantizer(self.node(d.get("node"), f"{path}.node", "SFWorldNode"))
+        if name == "XReplace":
+            nid = self.ref(d, "node", path)
+            fd = self.fdef(nid, d.get("field"), path)
+            c = XReplace(nid, fd.name)
+            if "index" in d:
+                c.index = self.int_(d["index"], f"{path}.index", "index (-1 = last)", -1, 65535)
+            if "index_node" in d:
+                c.index_node = self.ref(d, "index_node", path)
+                c.index_field = self.fdef(c.index_node, d.get("index_field"),
+                                          f"{path}.index_field").name
+            indexed = c.index is not None or c.index_node is not None
+            if (indexed or "child_field" in d) and not fd.is_mf:
+                raise self.err(f"{path}.field", f"{fd.name} is {fd.type}; an index or child "
+                                                f"field needs an MF field")
+            vfd = nt.FieldDef(fd.name, fd.sftype, fd.event, fd.all, fd.def_, fd.in_, fd.out,
+                              fd.dyn, fd.ndt, fd.default_text, fd.quant) if indexed else fd
+            if "child_field" in d:
+                child = _xreplace_child(self.types.get(nid), fd.name, c.index)
+                cf = d["child_field"]
+                if child is None or not isinstance(cf, str) or \
+                        not node_def_of(child).has_field(cf):
+                    raise self.err(f"{path}.child_field", f"no child node with a field {cf!r} "
+                                                          f"in {fd.name}")
+                vfd, c.child_field = node_def_of(child).field(cf), cf
+            if "from_node" in d:
+                c.from_node = self.ref(d, "from_node", path)
+                c.from_field = self.fdef(c.from_node, d.get("from_field"),
+                                         f"{path}.from_field").name
+            else:
+                if "value" not in d:
+                    raise self.err(path, "missing key 'value' (or 'from_node')")
+                c.value = self.value(vfd.type, d["value"], f"{path}.value", vfd.ndt)
+            return c
+        if name == "ProtoInsert":
+            return ProtoInsert([self.proto(p, f"{path}.protos[{i}]")
+                                for i, p in enumerate(self.get(d, "protos", path, list,
+                                                                "PROTOs"))])
+        if name == "ProtoDelete":
+            ids = self.get(d, "proto_ids", path, list, "PROTO IDs")
+            out = [self.int_(x, f"{path}.proto_ids[{i}]", "PROTO ID", 0, (1 << 31) - 1)
+                   for i, x in enumerate(ids)]
+            for pid in out:
+                self.protos.pop(pid, None)
+            return ProtoDelete(out)
+        if name == "ProtoDeleteAll":
+            self.protos = {}
+            return ProtoDeleteAll()
         raise self.err(f"{path}.command", f"unknown command {name!r}")
 
 

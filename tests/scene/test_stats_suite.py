@@ -20,8 +20,8 @@ from fbacodec.scene.stats import GROUPS, bifs_stats, check_groups
 pytestmark = pytest.mark.skipif(not (GPAC_SUITE / "manifest.json").is_file(),
                                 reason=f"GPAC suite not found in {GPAC_SUITE}")
 
-# what the decoder refuses (XReplace, extended update 7, is not supported)
-REFUSED = {"bifs-all", "bifs-all-utf16"}
+# what the decoder refuses (nothing since XReplace and the PROTO commands are decoded)
+REFUSED: set[str] = set()
 
 
 def _scenes():
@@ -58,7 +58,7 @@ def test_every_scene_measured_or_refused_by_name(suite_stats):
     assert refused == REFUSED
     for st in suite_stats.values():
         if isinstance(st, Exception):
-            assert "XReplace" in str(st)
+            assert "not supported" in str(st)
 
 
 def test_groups_sum_to_the_stream_bits(suite_stats):

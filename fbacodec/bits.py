@@ -79,6 +79,8 @@ class BitReader:
         self.pos = q
         if n == 1:
             return self.bits[p]
+        if n > 1:       # (int() of the '01' text: about twice as fast as ba2int for a field)
+            return int(self.bits[p:q].to01(), 2)
         return ba2int(self.bits[p:q])
 
     def read_bit(self, what: str = "") -> int:
@@ -173,7 +175,9 @@ class BitWriter:
         if n == 1:
             self.bits.append(value & 1)
             return
-        self.bits.extend(int2ba(value & ((1 << n) - 1), n, endian="big"))
+        # (the '0'/'1' text of the value: about twice as fast as int2ba for a field)
+        self.bits.extend(format(value & ((1 << n) - 1), f"0{n}b") if n > 0
+                         else int2ba(value & ((1 << n) - 1), n, endian="big"))
 
     def write_checked(self, value: int, n: int, what: str = "field") -> None:
         """Write ``u(n)`` after checking 0 <= value < 2**n (encoder-side guard)."""
@@ -190,6 +194,18 @@ class BitWriter:
 
     def write_bytes(self, data: bytes) -> None:
         self.bits.frombytes(bytes(data)) if self.pos % 8 == 0 else self.bits.extend(_ba(data))
+
+    def write_codes(self, codes, n: int) -> None:
+        """Write every value of an integer array as ``u(n)`` (1 <= n <= 32), in order: the
+        low n bits of each, as :meth:`write` would, in one numpy pass."""
+        import numpy as np          # (here: the bit layer itself does not need numpy)
+        c = np.ascontiguousarray(np.asarray(codes, dtype=np.int64).ravel() & ((1 << n) - 1),
+                                 dtype=">u4")
+        bits = np.unpackbits(c.view(np.uint8).reshape(-1, 32 // 8), axis=1)
+        chunk = bitarray(endian="big")
+        chunk.frombytes(np.packbits(bits[:, 32 - n:]).tobytes())
+        del chunk[len(c) * n:]
+        self.bits.extend(chunk)
 
     def write_float32(self, v: float) -> None:
         self.bits.extend(_ba(struct.pack(">f", v)))

@@ -10,16 +10,28 @@ points, deformation tables for all 66 low-level FAPs), coded three ways:
 * the same with predictive MF fields (BIFSv2Config usePredictiveMFField; the mesh Coordinates
   DEF'd in carriers and USE'd, ``pmf_layout``, so the points can be coded predictively too).
 
-Encode and decode times are the best of ``--repeat`` runs of ``encode_stream`` /
-``decode_stream`` (the whole access unit, config included), sizes are ``.bifs`` files.  For
-comparison, the same scene's numbers as raw arrays (float32 for every float component, int32
-for every integer, UTF-8 for strings, one byte per bool: the sum of the array bytes), and the
-BT text, each plain, under gzip -9 and under xz -9e (Python's zlib/lzma with the same
-settings: deflate level 9, LZMA2 preset 9 | EXTREME).
+Encode and decode times (CPU seconds: the machine is shared) are the best of ``--repeat`` runs
+of ``encode_stream`` / ``decode_stream`` (the whole access unit, config included), sizes are
+``.bifs`` files.  For comparison, the same scene's numbers as raw arrays (float32 for every
+float component, int32 for every integer, UTF-8 for strings, one byte per bool: the sum of the
+array bytes), and the BT text, each plain, under gzip -9 and under xz -9e (Python's zlib/lzma
+with the same settings: deflate level 9, LZMA2 preset 9 | EXTREME).
 
     python scripts/bench_bifs.py              # table
     python scripts/bench_bifs.py --json       # machine-readable
     python scripts/bench_bifs.py -n 2000      # a smaller face
+    python scripts/bench_bifs.py --cli        # the CLI timings only (issue 10, item 4)
+
+``--cli`` times the commands themselves (issue 10's targets): the face written as BT (plain,
+quantised, quantised with the predictive layout) and ``fbacodec encode face.bt -o face.bifs``
+(``--predictive`` for the third), ``fbacodec decode face.bifs -o face.bt`` and ``-o face.json``,
+each the best of ``--repeat`` runs in CPU seconds (the machine is shared).  Each child runs
+the same command on a tiny scene (one Shape) first: the fixed cost (interpreter start-up,
+imports, option parsing, first-use set-up), printed apart (whole-process CPU of the tiny
+command alone, from ``os.wait4``); the face's figure is the CPU time of the second command in
+that child, and its memory the growth of the child's peak RSS over the baseline the first one
+left (``VmHWM`` of ``/proc/self/status``).  Every output is checked: the .bifs decodes to BT equal
+to what ``encode_stream`` / ``write_bt`` give in-process.
 """
 
 from __future__ import annotations
@@ -28,7 +40,10 @@ import argparse
 import gzip
 import json
 import lzma
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -94,9 +109,9 @@ def raw_arrays(stream) -> dict[str, bytes]:
 def _best(fn, repeat: int):
     best, out = None, None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = time.process_time()
         out = fn()
-        dt = time.perf_counter() - t
+        dt = time.process_time() - t
         best = dt if best is None else min(best, dt)
     return best, out
 
@@ -105,8 +120,8 @@ def bench_variant(name: str, stream, repeat: int, **opts) -> dict:
     enc_s, es = _best(lambda: encode_stream(stream, **opts), repeat)
     dec_s, _ = _best(lambda: decode_stream(es), repeat)
     data = write_bifs_file(es)
-    return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 3),
-            "decode_s": round(dec_s, 3), "oti": es.oti,
+    return {"variant": name, "bytes": len(data), "encode_s": round(enc_s, 4),
+            "decode_s": round(dec_s, 4), "oti": es.oti,
             "gzip9_bytes": len(gzip.compress(data, 9)),
             "xz9e_bytes": len(lzma.compress(data, preset=9 | lzma.PRESET_EXTREME))}
 
@@ -155,6 +170,32 @@ def bench_suite_scene(repeat: int, name: str = SUITE_SCENE) -> dict | None:
             "decode_s": round(dec_s, 4)}
 
 
+def generality(face, face_row: dict, suite: dict | None, repeat: int) -> dict:
+    """issue 9: what the per-node generality (node tables, field-by-field defaults, DEF/USE,
+    PROTO and Script checks, ...) costs on the face.  The suite scene's nodes carry almost no
+    values, so its time per node is that cost; times the face's node count, as a share of the
+    face's encode/decode time (unquantised).  Also the same face structure with 10 vertices
+    (synthetic_face(10): the same 167 nodes, few values) for comparison: an upper bound, as
+    its small MF fields still code their values one at a time."""
+    from fbacodec.bifs.config import iter_scene_nodes
+    nodes = sum(1 for au in face.access_units for c in au.commands
+                for _ in iter_scene_nodes(getattr(c, "root", None)))
+    small = synthetic_face(10)
+    enc_s, es = _best(lambda: encode_stream(small), repeat)
+    dec_s, _ = _best(lambda: decode_stream(es), repeat)
+    out = {"face_nodes": nodes, "face_encode_s": face_row["encode_s"],
+           "face_decode_s": face_row["decode_s"], "face10_encode_s": round(enc_s, 4),
+           "face10_decode_s": round(dec_s, 4),
+           "face10_share_encode": round(enc_s / face_row["encode_s"], 3),
+           "face10_share_decode": round(dec_s / face_row["decode_s"], 3)}
+    if suite:
+        for k in ("encode", "decode"):
+            per = suite[f"{k}_s"] / suite["nodes"]
+            out[f"suite_{k}_us_per_node"] = round(1e6 * per, 1)
+            out[f"share_{k}"] = round(per * nodes / face_row[f"{k}_s"], 3)
+    return out
+
+
 def run(n: int, repeat: int) -> dict:
     plain = synthetic_face(n)
     quant = synthetic_face(n, quantised=True)
@@ -185,8 +226,9 @@ def run(n: int, repeat: int) -> dict:
     }
     worst_enc = max(r["encode_s"] for r in rows)
     worst_dec = max(r["decode_s"] for r in rows)
+    suite = bench_suite_scene(repeat)
     return {"scene": f"synthetic_face({n})", "facts": _scene_facts(plain), "repeat": repeat,
-            "suite_scene": bench_suite_scene(repeat),
+            "suite_scene": suite, "generality": generality(plain, rows[0], suite, repeat),
             "bifs": rows, "references": refs, "predictive_savings": savings,
             "predictive_saved_bits": pmf.get("saved_bits"),
             "quantised_predictive_shares": {k: round(v, 4) for k, v in shares.items()},
@@ -194,6 +236,152 @@ def run(n: int, repeat: int) -> dict:
                                           key=lambda kv: -kv[1])[:6]),
             "target_s": TARGET_S, "encode_target_met": worst_enc < TARGET_S,
             "decode_target_met": worst_dec < TARGET_S}
+
+
+#: issue 10's targets for synthetic_face(10000) through the CLI, fixed cost excluded (seconds)
+CLI_TARGETS = {"encode": 0.39, "decode_bt": 0.23}
+CLI_RSS_TARGET_MB = 40.0
+
+TINY_BT = """InitialObjectDescriptor {
+ objectDescriptorID 1
+ esDescr [ ES_Descriptor { ES_ID 1 decConfigDescr DecoderConfigDescriptor {
+  streamType 3 decSpecificInfo BIFSConfig { isCommandStream true pixelMetric false } } } ]
+}
+Group { children [ Shape { geometry Box { size 1 2 3 } } ] }
+"""
+
+
+#: the child of one CLI measurement: runs the command on the tiny scene first (the fixed cost:
+#: interpreter, imports, first-use set-up), then the command on the face, and prints the CPU
+#: seconds and the peak RSS growth of the second run alone
+_CHILD = r"""
+import json, sys, time
+t0 = time.process_time()
+from fbacodec.cli import main
+
+def run(args):
+    try:
+        main(args)
+    except SystemExit as e:
+        if e.code:
+            raise
+
+def peak_mb():
+    # VmHWM: this process's own peak RSS (ru_maxrss would start from the parent's at fork)
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+
+tiny, args = json.loads(sys.argv[1])
+if tiny:
+    run(tiny)
+t1 = time.process_time()
+m1 = peak_mb()
+if args:
+    run(args)
+t2 = time.process_time()
+m2 = peak_mb()
+print(json.dumps({"fixed_s": t1 - t0, "run_s": t2 - t1, "base_mb": m1,
+                  "peak_mb": m2 - m1}), file=sys.stderr)
+"""
+
+
+def _run_child(tiny: list[str], args: list[str]) -> dict:
+    """One child: ``tiny`` (the fixed cost), then ``args``; their CPU seconds and the peak RSS
+    growth of ``args`` over the baseline the fixed part reached, and the whole child's CPU
+    seconds from ``os.wait4`` (what an ``fbacodec`` command costs from start to exit)."""
+    cmd = [sys.executable, "-c", _CHILD, json.dumps([tiny, args])]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    err = proc.stderr.read()
+    _, status, ru = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status):
+        raise RuntimeError(f"{' '.join(args)}: {err.decode()[-800:]}")
+    out = json.loads(err.decode().strip().splitlines()[-1])
+    out["process_s"] = ru.ru_utime + ru.ru_stime
+    return out
+
+
+def _best_child(tiny: list[str], args: list[str], repeat: int) -> dict:
+    runs = [_run_child(tiny, args) for _ in range(repeat)]
+    return {k: min(r[k] for r in runs) for k in runs[0]}
+
+
+def bench_cli(n: int, repeat: int) -> dict:
+    """issue 10 item 4: the CLI on synthetic_face(n), BT -> .bifs, .bifs -> BT and scene JSON."""
+    from fbacodec.scene.files import load_scene, scene_output_files
+    variants = [("unquantised", {}, []), ("quantised", {"quantised": True}, []),
+                ("predictive", {"quantised": True, "pmf_layout": True}, ["--predictive"])]
+    rows = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        tiny_bt = tmp / "tiny.bt"
+        tiny_bt.write_text(TINY_BT)
+        tiny = {"encode": ["encode", str(tiny_bt), "-o", str(tmp / "tiny.bifs")],
+                "decode_bt": ["decode", str(tmp / "tiny.bifs"), "-o", str(tmp / "tiny_out.bt")],
+                "decode_json": ["decode", str(tmp / "tiny.bifs"), "-o",
+                                str(tmp / "tiny_out.json")]}
+        fixed = {"version": _best_child([], ["--version"], repeat)}
+        for key, args in tiny.items():
+            fixed[key] = _best_child([], args, repeat)
+        for name, kw, opts in variants:
+            stream = synthetic_face(n, **kw)
+            bt_text = write_bt(stream, config=stream.config)
+            bt = tmp / f"{name}.bt"
+            bt.write_text(bt_text)
+            bifs, out_bt, out_json = (tmp / f"{name}.bifs", tmp / f"{name}_out.bt",
+                                      tmp / f"{name}_out.json")
+            row = {"variant": name, "bt_bytes": len(bt_text.encode())}
+            for key, args in (("encode", ["encode", str(bt), "-o", str(bifs)] + opts),
+                              ("decode_bt", ["decode", str(bifs), "-o", str(out_bt)]),
+                              ("decode_json", ["decode", str(bifs), "-o", str(out_json)])):
+                r = _best_child(tiny[key] + (opts if key == "encode" else []), args, repeat)
+                row[key + "_s"] = round(r["run_s"], 4)
+                row[key + "_rss_mb"] = round(r["peak_mb"], 1)
+            # the CLI wrote what the in-process scene files API gives
+            sc = load_scene(bt)
+            (_, data), = scene_output_files(sc.stream, sc.config, str(bifs),
+                                            predictive=bool(opts))
+            assert bifs.read_bytes() == data, name
+            sc = load_scene(bifs)
+            (_, data), = scene_output_files(sc.stream, sc.config, str(out_bt),
+                                            names=sc.meta.get("names"))
+            assert out_bt.read_bytes() == data, name
+            row["bifs_bytes"] = bifs.stat().st_size
+            rows.append(row)
+    return {"n": n, "repeat": repeat,
+            "fixed": {k: {"cpu_s": round(v["process_s"], 3), "imports_s": round(v["fixed_s"], 3)
+                          if k == "version" else round(v["fixed_s"] + v["run_s"], 3),
+                          "rss_mb": round(v["base_mb"] + v["peak_mb"], 1)}
+                      for k, v in fixed.items()},
+            "rows": rows, "targets": CLI_TARGETS, "rss_target_mb": CLI_RSS_TARGET_MB}
+
+
+def format_cli(res: dict) -> str:
+    fx = res["fixed"]
+    lines = [f"CLI on synthetic_face({res['n']}): CPU seconds (user + system of the child), "
+             f"best of {res['repeat']}, in the child after the same command on a tiny scene "
+             "(start-up, imports, first use: the fixed cost); MB = peak RSS above that baseline",
+             "fixed cost (whole process, tiny scene; --version): " + ", ".join(
+                 f"{k} {v['cpu_s']:.3f} s / {v['rss_mb']:.0f} MB" for k, v in fx.items()),
+             "",
+             f"{'variant':<13}{'BT bytes':>11}{'.bifs':>10}{'BT->bifs s':>12}{'MB':>6}"
+             f"{'bifs->BT s':>12}{'MB':>6}{'bifs->json s':>14}{'MB':>6}"]
+    for r in res["rows"]:
+        lines.append(f"{r['variant']:<13}{r['bt_bytes']:>11,}{r['bifs_bytes']:>10,}"
+                     f"{r['encode_s']:>12.3f}{r['encode_rss_mb']:>6.0f}"
+                     f"{r['decode_bt_s']:>12.3f}{r['decode_bt_rss_mb']:>6.0f}"
+                     f"{r['decode_json_s']:>14.3f}{r['decode_json_rss_mb']:>6.0f}")
+    t = res["targets"]
+    for key, label in (("encode", "BT -> .bifs"), ("decode_bt", ".bifs -> BT")):
+        got = {r["variant"]: r[key + "_s"] for r in res["rows"]}
+        ok = all(v < t[key] for k, v in got.items() if k != "predictive")
+        lines.append(f"target {label} < {t[key]} s (unquantised, quantised): "
+                     f"{'met' if ok else 'NOT met'}")
+    worst = max(r[k] for r in res["rows"] for k in r if k.endswith("_rss_mb"))
+    lines.append(f"target peak memory <= {res['rss_target_mb']:.0f} MB above the baseline: "
+                 f"{'met' if worst <= res['rss_target_mb'] else 'NOT met'} ({worst:.0f} MB)")
+    return "\n".join(lines) + "\n"
 
 
 def format_table(res: dict) -> str:
@@ -229,6 +417,17 @@ def format_table(res: dict) -> str:
         lines.append(f"GPAC suite scene {ss['scene']}: {ss['nodes']} nodes of "
                      f"{ss['node_types']} types, {ss['bytes']:,} bytes; encode "
                      f"{1000 * ss['encode_s']:.1f} ms, decode {1000 * ss['decode_s']:.1f} ms")
+    g = res["generality"]
+    if "share_encode" in g:
+        lines.append(f"per-node generality on the face ({g['face_nodes']} nodes): the suite "
+                     f"scene's {g['suite_encode_us_per_node']:.0f} / "
+                     f"{g['suite_decode_us_per_node']:.0f} us per node (encode / decode) = "
+                     f"{100 * g['share_encode']:.1f} % / {100 * g['share_decode']:.1f} % of the "
+                     f"face's time (target <= 10 %)")
+    lines.append(f"the face's structure with 10 vertices (synthetic_face(10)): encode "
+                 f"{1000 * g['face10_encode_s']:.1f} ms, decode {1000 * g['face10_decode_s']:.1f} "
+                 f"ms = {100 * g['face10_share_encode']:.0f} % / "
+                 f"{100 * g['face10_share_decode']:.0f} % of the face's")
     ok = res["encode_target_met"] and res["decode_target_met"]
     lines.append(f"target: encode and decode each under {res['target_s']:g} s: "
                  f"{'met' if ok else 'NOT met'}")
@@ -240,7 +439,13 @@ def main(argv=None) -> int:
     ap.add_argument("-n", "--vertices", type=int, default=10000, help="face mesh vertices")
     ap.add_argument("--repeat", type=int, default=3, help="runs per timing (best is kept)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    ap.add_argument("--cli", action="store_true",
+                    help="time the CLI commands instead (issue 10's targets)")
     args = ap.parse_args(argv)
+    if args.cli:
+        res = bench_cli(args.vertices, max(1, args.repeat))
+        print(json.dumps(res, indent=1) if args.json else format_cli(res), end="")
+        return 0
     res = run(args.vertices, max(1, args.repeat))
     print(json.dumps(res, indent=1) if args.json else format_table(res), end="" if not args.json
           else "\n")

@@ -7,6 +7,7 @@ global QuantizationParameter, the QP14 state machine (§4.5), when a value is qu
 from __future__ import annotations
 
 from dataclasses import dataclass, field as dc_field
+from functools import lru_cache
 
 from ..bits import bitsize
 from ..errors import UnsupportedError
@@ -137,6 +138,10 @@ def _is_default(f: FieldDef, v, signed_zero: bool = True) -> bool:
         return v is None
     if f.type == "MFNode":
         return not v
+    d = f.default
+    if f.is_mf and isinstance(v, (list, tuple)) and isinstance(d, (list, tuple)) \
+            and len(v) != len(d):
+        return False        # (what the element-wise test below gives, without its cost)
     try:
         a, b = _norm_value(f.type, v), _norm_value(f.type, f.default)
         # repr tells -0.0 from 0.0
@@ -145,6 +150,7 @@ def _is_default(f: FieldDef, v, signed_zero: bool = True) -> bool:
         return False
 
 
+@lru_cache(maxsize=4096)       # (a pure function of the fixed node tables, asked per node)
 def _ndt_versions(ndt: str, node_type: str):
     """(version, code) of the first version table of ``ndt`` that contains ``node_type``."""
     for v in range(1, MAX_VERSION + 1):

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..bits import BitWriter, bitsize
 from ..errors import EncodeError
 from . import quant as Q
@@ -13,7 +15,7 @@ from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NO
 from .config import _command_nodes
 from .script import SCRIPT_EVENTS
 from .script_enc import ScriptTextWriter, script_body
-from ..scene.model import IS, Proto, ProtoField
+from ..scene.model import IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField, ProtoInsert, XReplace
 from .nodetables import FIELD_TYPE_CODES
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def
 from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer, IndexedValueDelete,
@@ -345,8 +347,85 @@ class BifsEncoder:
             self._node_ref(w, cmd.node, "NodeDeleteEx")
             self.s.nodes.pop(cmd.node, None)
             self.written.discard(cmd.node)
+        elif isinstance(cmd, XReplace):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(7, 8)
+            self._xreplace(w, cmd)
+        elif isinstance(cmd, ProtoInsert):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(0, 8)
+            self._proto_list(w, cmd.protos, 0)
+        elif isinstance(cmd, ProtoDelete):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(1, 8)
+            nb = self.config.proto_id_bits
+            for pid in cmd.proto_ids:
+                if nb == 0 or not 0 <= pid < (1 << nb):
+                    raise EncodeError(f"ProtoDelete: PROTO ID {pid} does not fit protoIDbits = "
+                                      f"{nb}")
+            n = len(cmd.proto_ids)
+            is_list = bitsize(n) + 5 > n            # bifs.md §2.3, GPAC's choice
+            w.write(int(is_list), 1)
+            if is_list:
+                for pid in cmd.proto_ids:
+                    w.write(1, 1)
+                    w.write(pid, nb)
+                w.write(0, 1)
+            else:
+                w.write(bitsize(n), 5)
+                w.write(n, bitsize(n))
+                for pid in cmd.proto_ids:
+                    w.write(pid, nb)
+        elif isinstance(cmd, ProtoDeleteAll):
+            w.write(0, 2)
+            w.write(1, 2)
+            w.write(2, 8)
         else:
             raise EncodeError(f"cannot encode command {cmd!r}")
+
+    def _xreplace(self, w: BitWriter, cmd: XReplace):
+        """XReplace (extended update 7), the decoder's syntax (docs/bifs-nodes.md)."""
+        target = self._node_ref(w, cmd.node, "XReplace target")
+        f = self._field_ref(w, target, cmd.field, "IN")
+        dynamic = cmd.index_node is not None
+        indexed = dynamic or cmd.index is not None
+        if not f.is_mf and (indexed or cmd.child_field is not None):
+            raise EncodeError(f"XReplace: {target.type}.{f.name} is {f.type}, an index or child "
+                              f"field needs an MF field")
+        vnode, vf = target, f
+        if f.is_mf:
+            w.write(int(indexed), 1)
+            if indexed:
+                w.write(int(dynamic), 1)
+                if dynamic:
+                    n = self._node_ref(w, cmd.index_node, "XReplace index node")
+                    self._field_ref(w, n, cmd.index_field, "DEF")
+                else:
+                    self._pos_type(w, cmd.index, 16)
+            if f.type == "MFNode":
+                w.write(int(cmd.child_field is not None), 1)
+                if cmd.child_field is not None:
+                    # the child that gives the field table: as the decoder resolves it
+                    children = target.fields.get(f.name)
+                    children = children if isinstance(children, list) else []
+                    k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
+                    child = children[k] if -len(children) <= k < len(children) else None
+                    if not isinstance(child, Node):
+                        raise EncodeError(f"XReplace: {target.type}.{f.name} has no child node "
+                                          f"there, its field {cmd.child_field!r} cannot be coded")
+                    vnode, vf = child, self._field_ref(w, child, cmd.child_field, "IN")
+                    indexed = False
+        w.write(int(cmd.from_node is not None), 1)
+        if cmd.from_node is not None:
+            n = self._node_ref(w, cmd.from_node, "XReplace source node")
+            self._field_ref(w, n, cmd.from_field, "DEF")
+        elif indexed:
+            self._element(w, vnode, vf, cmd.value, 0)
+        else:
+            self._field(w, vnode, vf, cmd.value, 0)
 
     def _routes(self, w: BitWriter, routes):
         w.write(int(bool(routes)), 1)
@@ -681,7 +760,7 @@ class BifsEncoder:
             self._node_fields_in_proto(w, node, nd, depth)
             return
         def_fields = nd.def_fields
-        names = {f.name for f in nd.fields}
+        names = nd.field_names
         for k in node.fields:
             if k not in names:
                 raise EncodeError(f"{node.type} has no field {k!r}")
@@ -763,7 +842,8 @@ class BifsEncoder:
             w.write(bitsize(n), 5)
             w.write(n, bitsize(n))
         try:
-            for el in values:
+            block = not is_node and not is_list and self._mf_block(w, f, values)
+            for el in (() if block else values):
                 if is_list:
                     self._list_read(w)
                     w.write(0, 1)
@@ -784,6 +864,72 @@ class BifsEncoder:
             if is_node:
                 s.active_qp = saved_qp
         s._qp14_set_length(n)
+
+    def _mf_block(self, w: BitWriter, f: FieldDef, values) -> bool:
+        """Write the values of a non-node MF field as one block, when every element has one
+        fixed width (raw int32 / float32 components without efficient floats, or linearly
+        quantised components): one numpy conversion and quantisation over the whole field
+        (``quantize_array``, float32-exact like :func:`~fbacodec.bifs.quant.quantize`) and
+        one bit-packing pass.  The decoder's ``_mf_block`` is the other side.  Returns False,
+        having written nothing, for anything else (normals, rotations, efficient floats,
+        strings, values that are not plain numbers of the right shape, NaN, a value out of
+        range, an invalid QP): the per-value path codes it and reports any error."""
+        s = self.s
+        sftype = f.sftype
+        qi = s._quant_info(f, sftype)
+        if qi is None:
+            if sftype == "SFInt32":
+                ncomp = 1
+            elif sftype in RAW_FLOAT_COMPS and not s._efficient():
+                ncomp = RAW_FLOAT_COMPS[sftype]
+            else:
+                return False
+        else:
+            cat, nbits, bmin, bmax, offset = qi
+            if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
+                return False
+            ncomp = NCOMP[sftype]
+        is_int = sftype == "SFInt32"
+        try:
+            a = np.asarray(values) if is_int else np.asarray(values, dtype=np.float64)
+        except (TypeError, ValueError, OverflowError):
+            return False
+        if a.shape != ((len(values),) if ncomp == 1 else (len(values), ncomp)):
+            return False
+        if is_int:
+            if a.dtype.kind not in "iu":           # floats, strings, objects: per value
+                return False
+            if qi is None:
+                if a.min() < -(1 << 31) or a.max() >= (1 << 32):
+                    return False
+                w.write_bytes((a.astype(np.int64) & 0xFFFFFFFF).astype(">u4").tobytes())
+            else:
+                codes = a.astype(np.int64) - int(offset)
+                if not self.gpac_compat and (codes.min() < 0 or codes.max() >> nbits):
+                    return False                  # the per-value path names the value
+                w.write_codes(codes, nbits)
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                v32 = a.astype(np.float32)
+            if qi is None:
+                if not np.isfinite(v32).all():    # NaN, infinities, beyond FLT_MAX
+                    return False
+                w.write_bytes(v32.astype(">f4").tobytes())
+            else:
+                lo = np.asarray(bmin, dtype=np.float32)
+                hi = np.asarray(bmax, dtype=np.float32)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    span = hi - lo
+                if np.isnan(a).any() or not (np.isfinite(span).all() and (span > 0).all()):
+                    return False
+                w.write_codes(Q.quantize_array(v32, lo, hi, nbits), nbits)
+        if s.stats is not None:
+            total = len(values) * ncomp * (32 if qi is None else nbits)
+            if qi is None:
+                s.stats.raw_bits += total
+            else:
+                s.stats.quantised_bits += total
+        return True
 
     def _try_pmf(self, w: BitWriter, node: Node, f: FieldDef, values) -> bool:
         from . import predictive as P

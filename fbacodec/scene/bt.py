@@ -59,6 +59,8 @@ given, else 1000.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import re
 import warnings
 from dataclasses import dataclass, field
@@ -74,9 +76,10 @@ from ..bifs.coding import node_def_of, proto_node_def
 from ..bifs.script import empty_default_text
 from .model import (AccessUnit, BifsConfig, BifsStream, FieldReplace, GlobalQuantizer,
                     IndexedValueDelete, IndexedValueInsert, IndexedValueReplace,
-                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx,
+                    MultipleIndexedReplace, MultipleReplace, Node, NodeDelete, NodeDeleteEx, XReplace,
                     NodeInsert, NodeReplace, ODUrl, Route, RouteDelete, RouteInsert, RouteReplace,
-                    SceneReplace, SFImage, IS, Proto, ProtoField, SourceText)
+                    SceneReplace, SFImage, IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField,
+                    ProtoInsert, SourceText)
 
 __all__ = ["BtDocument", "read_bt", "format_float32", "to_float32", "auto_name"]
 
@@ -123,6 +126,9 @@ class BtDocument:
 # validated by one regular expression and converted by numpy in one call (``mf_numbers``).
 # Line and column are computed from a token's position only when a message needs them.
 
+# SFStrings that carry bytes (bifs.md §11)
+_BYTE_FIELDS = frozenset({("BitWrapper", "buffer"), ("CacheTexture", "image"),
+                          ("CacheTexture", "decoderSpecificInfo")})
 _SEPS = " \t\r\n\f\v,"                               # what separates tokens (commas included)
 _SKIP = re.compile(r"(?:[ \t\r\n\f\v,]+|#[^\n]*)*")
 _WORD_RE = re.compile(r'[^ \t\r\n\f\v,{}\[\]"#.]+')
@@ -331,9 +337,7 @@ class _Parser:
         self.warned_od = False                      # OD commands skipped (one warning)
         self.deferred_buffers: list = []            # command buffers with forward references
         self.protos: dict[str, Proto] = {}          # PROTOs declared so far, by name
-        # PROTOs hidden by a later one of the same name, latest last (GPAC's dumps call several
-        # PROTOs "Proto0": an instance that does not fit the visible one is tried on these)
-        self.shadowed: dict[str, list[Proto]] = {}
+        self.proto_alts: dict[str, list[Proto]] = {}  # every PROTO of a name (GPAC's Proto0s)
         self.proto_stack: list[Proto] = []          # the PROTO whose body is being read
         self.scene_protos: list[Proto] = []
         self.od_only_block = False
@@ -643,11 +647,12 @@ class _Parser:
         raise self.error(f"field type {ftype} is not supported ({what})")
 
     def hex_color(self, what: str) -> tuple:
-        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1]."""
+        """GPAC's ``$RRGGBB`` colour: three bytes scaled to [0, 1].  ``$AARRGGBB`` (8 digits)
+        keeps the last three bytes (suite: bifs-all ``$FFAA00FF`` is dumped 0.666667 0 1)."""
         t = self.next()
-        if not re.fullmatch(r"\$[0-9A-Fa-f]{6}", t.text):
+        if not re.fullmatch(r"\$(?:[0-9A-Fa-f]{2})?[0-9A-Fa-f]{6}", t.text):
             raise self.expected(f"a colour $RRGGBB ({what})", t)
-        v = int(t.text[1:], 16)
+        v = int(t.text[1:], 16) & 0xFFFFFF
         return tuple(to_float32(((v >> sh) & 0xFF) / 255.0) for sh in (16, 8, 0))
 
     def command_buffer(self, what: str) -> list:
@@ -857,33 +862,7 @@ class _Parser:
             return node
         return self.node(ndt, what)
 
-    def instance_among(self, ndt: str | None, what: str, name: str,
-                       hidden: list[Proto]) -> Node:
-        """An instance of a PROTO name declared more than once: the visible PROTO first, then
-        the hidden ones, latest first, until one takes the instance's fields (GPAC's dumps:
-        bifs-misc-hc-proto-depthgroup, bifs-externproto-nood)."""
-        start = self.mark()
-        snap = (dict(self.defined), set(self.scope), len(self.pending_routes),
-                len(self.deferred_buffers), self.nodes, self.depth, dict(self.forward))
-        first = None
-        for proto in [self.protos[name]] + hidden[::-1]:
-            try:
-                return self.node(ndt, what, proto)
-            except ParseError as e:
-                first = first or e
-                d, sc, nr, nb, self.nodes, self.depth, fw = snap
-                self.defined, self.scope, self.forward = dict(d), set(sc), dict(fw)
-                del self.pending_routes[nr:]
-                del self.deferred_buffers[nb:]
-                self.rewind(start)
-        raise first
-
-    def node(self, ndt: str | None, what: str, proto: Proto | None = None) -> Node:
-        if self.shadowed and proto is None:
-            t = self.peek(2) if self.is_word("DEF") else self.peek()
-            hidden = self.shadowed.get(t.text) if t.text in self.protos else None
-            if hidden:
-                return self.instance_among(ndt, what, t.text, hidden)
+    def node(self, ndt: str | None, what: str) -> Node:
         name_tok = None
         if self.is_word("DEF"):
             self.next()
@@ -891,7 +870,7 @@ class _Parser:
         t = self.expect_word(f"a node type ({what})")
         if t.text in ("PROTO", "EXTERNPROTO"):
             raise self.error("a PROTO declaration is not a node value", t)
-        proto = proto or self.protos.get(t.text)
+        proto = self._instance_proto(t.text)
         ahead = self.forward.pop(name_tok.text, None) if name_tok is not None else None
         if ahead is not None and ahead.type == t.text and not self.proto_stack:
             node, nd = ahead, _node_def(ahead)        # the node a USE before this DEF made
@@ -921,8 +900,8 @@ class _Parser:
                                  f"comment read two ways?)", name_tok)
             m = _AUTO_NODE.match(name)
             node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
-            # known before its fields, as in GPAC's loader: a USE inside the node's own
-            # subtree is that node (a cyclic graph, suite: bifs-misc-cyclic-graph)
+            # known from its DEF on, as in GPAC's loader: a USE inside its own fields makes a
+            # cycle, which BIFS allows (suite: bifs-misc-cyclic-graph, bifs-keynavigator)
             self.defined[name] = node
             self.scope.add(name)
         self.nodes += 1
@@ -966,6 +945,8 @@ class _Parser:
             if fd.name in node.fields:
                 raise self.error(f"field {fd.name} of {t.text} given twice", ft)
             node.fields[fd.name] = self.field_value(fd, f"{t.text}.{fd.name}")
+            if (t.text, fd.name) in _BYTE_FIELDS and isinstance(node.fields[fd.name], str):
+                node.fields[fd.name] = self._byte_string(node.fields[fd.name], ft)
         self.depth -= 1
         return node
 
@@ -988,6 +969,28 @@ class _Parser:
         node.name = None if m and int(m.group(1)) + 1 == node.node_id else name
         self.forward[name] = node
         return node
+
+    def _byte_string(self, text: str, tok: _Tok) -> str:
+        """An SFString that carries bytes (BitWrapper.buffer, CacheTexture.image and
+        .decoderSpecificInfo): GPAC's dumps print the bytes as a ``data:...;base64,`` URL
+        (suite: bifs-all_dec.bt), and MP4Box's loader also reads an even run of hex digits as
+        bytes (bifs-all.bt ``buffer "01A2B8"`` is coded 01 A2 B8).  The bytes are kept as the
+        decoder keeps them: text if they are UTF-8, else Latin-1."""
+        data = None
+        if text[:5].lower() == "data:" and ";base64," in text:
+            try:
+                data = base64.b64decode(text.split(";base64,", 1)[1], validate=True)
+            except (binascii.Error, ValueError):
+                raise self.error("bad base64 data in a data: URL", tok) from None
+        elif self.mp4box and text and len(text) % 2 == 0 and \
+                all(c in "0123456789abcdefABCDEF" for c in text):
+            data = bytes.fromhex(text)
+        if data is None:
+            return text
+        try:
+            return data.decode("utf-8")
+        except UnicodeDecodeError:
+            return data.decode("latin-1")
 
     # references
     def node_ref(self, what: str) -> tuple[str, Node | None, int, _Tok]:
@@ -1186,6 +1189,55 @@ class _Parser:
         return doc
 
     # PROTOs (docs/bifs-nodes.md)
+    def _declare(self, proto: Proto) -> None:
+        self.protos[proto.name] = proto
+        self.proto_alts.setdefault(proto.name, []).append(proto)
+
+    def _instance_proto(self, name: str) -> Proto | None:
+        """The PROTO an instance of ``name`` refers to.  GPAC's dumps call every unnamed PROTO
+        of a list ``Proto0`` (suite: bifs-all_dec.bt, an EXTERNPROTO and a PROTO both
+        Proto0): of several PROTOs of one name, the latest whose interface takes every field
+        the instance gives a value (looked ahead up to its closing brace)."""
+        cands = self.proto_alts.get(name)
+        if not cands or len(cands) < 2:
+            return self.protos.get(name)
+        known = {f.name for p in cands for f in p.fields}
+        given, depth, k = {}, 0, 0
+        while True:
+            t = self.peek(k)
+            k += 1
+            if t.kind == "eof" or (k == 1 and not (t.kind == "punct" and t.text == "{")):
+                break
+            if t.kind == "punct" and t.text in "{[":
+                depth += 1
+            elif t.kind == "punct" and t.text in "}]":
+                depth -= 1
+                if depth == 0:
+                    break
+            elif depth == 1 and t.kind == "word" and t.text in known:
+                given[t.text] = self.peek(k)           # the value's first token
+
+        def takes(ftype: str, v: _Tok) -> bool:
+            # the value's first token fits the field type (the PROTOs of one name in a dump
+            # may differ in their fields' types only: bifs-misc-hc-proto-depthgroup_dec.bt)
+            if v.kind == "punct" and v.text == "[":
+                return ftype.startswith("MF")
+            if v.kind == "num":
+                return ftype[2:] in ("Int32", "Float", "Time", "Vec2f", "Vec3f", "Vec4f",
+                                     "Color", "Rotation", "Image", "URL")
+            if v.kind == "str":
+                return ftype[2:] in ("String", "URL", "Script")
+            if v.kind == "word" and v.text in ("TRUE", "FALSE", "true", "false"):
+                return ftype[2:] == "Bool"
+            if v.kind == "word":
+                return ftype[2:] in ("Node", "Color")
+            return True
+        for p in reversed(cands):
+            ok = {f.name: f.type for f in p.fields if f.event in ("field", "exposedField")}
+            if all(n in ok and takes(ok[n], v) for n, v in given.items()):
+                return p
+        return self.protos.get(name)
+
     def proto_declaration(self) -> Proto:
         """``PROTO Name [ interface ] { body }`` or ``EXTERNPROTO Name [ interface ] urls``.
         PROTO IDs are given in declaration order from 1 (MP4Box: protoIDbits = bitsize of
@@ -1237,7 +1289,7 @@ class _Parser:
                                      if self.is_punct("[") else
                                      [self.sf_value("SFURL", f"EXTERNPROTO {nt_.text} url")])
             del fd
-            self._bind_proto(proto)
+            self._declare(proto)
             return proto
         # the name is bound after the body: inside it, the name is still an earlier PROTO's
         # (GPAC's dumps name several PROTOs "Proto0": bifs-proto-multiple_dec.bt)
@@ -1247,13 +1299,13 @@ class _Parser:
         # a PROTO body has its own DEF names
         outer = (self.defined, self.scope, getattr(self, "next_proto_id", 0),
                  getattr(self, "proto_node_ids", {}), getattr(self, "proto_route_ids", {}),
-                 self.protos, self.shadowed)
+                 self.protos)
+        outer_alts, self.proto_alts = self.proto_alts, {k: list(v) for k, v in
+                                                        self.proto_alts.items()}
         # ... its own node, route and PROTO IDs, from 1 (suite: bifs-proto-nested), and the
         # PROTOs it declares are its own (VRML's scoping: not known after the body)
         (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-         self.proto_route_ids, self.protos, self.shadowed) = ({}, set(), 0, {}, {},
-                                                              dict(self.protos),
-                                                              dict(self.shadowed))
+         self.proto_route_ids, self.protos) = {}, set(), 0, {}, {}, dict(self.protos)
         self.proto_stack.append(proto)
         try:
             while not self.is_punct("}"):
@@ -1277,15 +1329,10 @@ class _Parser:
             self.proto_stack.pop()
             self.pending_routes = pending
             (self.defined, self.scope, self.next_proto_id, self.proto_node_ids,
-             self.proto_route_ids, self.protos, self.shadowed) = outer
-        self._bind_proto(proto)
+             self.proto_route_ids, self.protos) = outer
+        self.proto_alts = outer_alts
+        self._declare(proto)
         return proto
-
-    def _bind_proto(self, proto: Proto) -> None:
-        old = self.protos.get(proto.name)
-        if old is not None and old is not proto:
-            self.shadowed[proto.name] = self.shadowed.get(proto.name, []) + [old]
-        self.protos[proto.name] = proto
 
     def script_declaration(self, node: Node, et: _Tok) -> None:
         """``eventIn SFTime act``, ``eventOut SFFloat x``, ``field SFInt32 count 0``: one of a
@@ -1368,14 +1415,20 @@ class _Parser:
             rap = True
         self.expect_keyword("AT")
         t = self.peek()
-        if t.kind != "num" or not _INT.match(t.text):
-            raise self.expected("an integer time after AT")
-        self.next()
-        time = self.int_text(t)
+        if t.kind == "word" and re.fullmatch(r"D[0-9]{1,19}", t.text):
+            # "AT D<t>": t after the previous AT block (MP4Box's loader; suite: bifs-all.bt)
+            self.next()
+            time = getattr(self, "last_at_time", 0) + int(t.text[1:])
+        else:
+            if t.kind != "num" or not _INT.match(t.text):
+                raise self.expected("an integer time after AT")
+            self.next()
+            time = self.int_text(t)
         if time < 0:
             raise self.error("negative AT time", t)
         if time >= 1 << 63:
             raise self.error(f"AT time {t.text} does not fit 63 bits", t)
+        self.last_at_time = time
         if self.is_word("IN"):
             # the block belongs to the stream of that ES_ID: the main scene stream's (the
             # IOD's first scene ES_Descriptor, ES_ID 1 without one) is read, another stream's
@@ -1470,7 +1523,14 @@ class _Parser:
             while not self.is_punct("]"):
                 if self.peek().kind == "eof":
                     raise self.expected("']'")
-                pos = self.index()
+                if self.is_punct("["):
+                    pos = self.index()
+                else:               # GPAC's dumps: "pos BY value"
+                    pt = self.peek()
+                    pos = self.int32("a position")
+                    if pos < 0:
+                        raise self.error(f"bad position {pos}", pt)
+                    self.expect_keyword("BY")
                 vals[pos] = self._indexed_value(fd, f"{node.type}.{fd.name}[{pos}]")
             self.next()
             cmds.append(MultipleIndexedReplace(node.node_id, fd.name, vals))
@@ -1478,7 +1538,46 @@ class _Parser:
                 self.peek().text in _OD_COMMAND_TARGETS:
             self.skip_od_command(t)
             return
-        elif w in ("XREPLACE", "INSERTPROTO", "DELETEPROTO", "UPDATE"):
+        elif w == "XREPLACE":
+            cmds.append(self.xreplace())
+        elif w == "INSERTPROTO":
+            # INSERTPROTO [ PROTO ... ]: extended update 0 (ProtoListInsert)
+            self.expect_punct("[", "opening the INSERTPROTO list")
+            protos = []
+            while not self.is_punct("]"):
+                if not (self.is_word("PROTO") or self.is_word("EXTERNPROTO")):
+                    raise self.expected("PROTO, EXTERNPROTO or ']' (INSERTPROTO)")
+                protos.append(self.proto_declaration())
+            self.next()
+            cmds.append(ProtoInsert(protos))
+        elif w == "DELETEPROTO":
+            # DELETEPROTO ALL | DELETEPROTO [ name-or-ID ... ]: extended updates 2 and 1; GPAC's
+            # dumps print the IDs (bifs-all_dec.bt "DELETEPROTO [3]")
+            if self.is_word("ALL"):
+                self.next()
+                cmds.append(ProtoDeleteAll())
+                self.protos, self.proto_alts = {}, {}
+                return
+            self.expect_punct("[", "opening the DELETEPROTO list")
+            ids = []
+            while not self.is_punct("]"):
+                pt = self.peek()
+                if pt.kind == "num":
+                    pid = self.int32("a PROTO ID")
+                    if pid < 0:
+                        raise self.error(f"bad PROTO ID {pid}", pt)
+                elif pt.kind == "word" and pt.text in self.protos:
+                    self.next()
+                    pid = self.protos[pt.text].proto_id
+                else:
+                    raise self.expected("a declared PROTO name, a PROTO ID or ']' (DELETEPROTO)")
+                ids.append(pid)
+            self.next()
+            self.protos = {k: v for k, v in self.protos.items() if v.proto_id not in ids}
+            self.proto_alts = {k: [p for p in v if p.proto_id not in ids]
+                               for k, v in self.proto_alts.items()}
+            cmds.append(ProtoDelete(ids))
+        elif w == "UPDATE":
             raise self.error(f"command {w} is not supported", t)
         else:
             raise self.error(f"unknown command {w!r}; expected REPLACE, INSERT, APPEND, DELETE, "
@@ -1489,6 +1588,56 @@ class _Parser:
                 cmds[-1].routes.extend(routes)
             else:
                 cmds.extend(RouteInsert(r) for r in routes)
+
+    def xreplace(self) -> XReplace:
+        """``XREPLACE [LAST] N.f[index | M.g][.childField] BY value | O.h`` (docs/bifs-nodes.md;
+        GPAC dumps a last-element replace as ``XREPLACE LAST N.f``)."""
+        last = False
+        if self.is_word("LAST") and not self.is_punct(".", 1):
+            self.next()
+            last = True
+        name, node, _ = self.typed_ref("XREPLACE")
+        fd = self.field_ref(node, name, "XREPLACE")
+        cmd = XReplace(node.node_id, fd.name)
+        indexed = last
+        if last:
+            self._need_mf(fd, node)
+            cmd.index = -1
+        elif self.is_punct("["):
+            self._need_mf(fd, node)
+            indexed = True
+            if self.peek(1).kind == "word" and self.is_punct(".", 2):
+                self.next()
+                iname, inode, _ = self.typed_ref("XREPLACE index")
+                ifd = self.field_ref(inode, iname, "XREPLACE index")
+                cmd.index_node, cmd.index_field = inode.node_id, ifd.name
+                self.expect_punct("]", "closing the index")
+            else:
+                cmd.index = self.index()
+        vnode, vfd = node, fd
+        if fd.type == "MFNode" and self.is_punct("."):
+            # a field of the child at that index: its type comes from the child at a static
+            # index, else from the last child (as GPAC's decoder resolves it)
+            children = node.fields.get(fd.name)
+            children = children if isinstance(children, list) else []
+            k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
+            child = children[k] if -len(children) <= k < len(children) else None
+            if not isinstance(child, Node):
+                raise self.error(f"XREPLACE {name}.{fd.name}: no child node there, its field "
+                                 f"cannot be resolved")
+            vfd = self.field_ref(child, f"{name}.{fd.name}[...]", "XREPLACE")
+            vnode, indexed = child, False
+            cmd.child_field = vfd.name
+        self.expect_keyword("BY")
+        if self.peek().kind == "word" and self.is_punct(".", 1):
+            fname, fnode, _ = self.typed_ref("XREPLACE source")
+            cmd.from_node = fnode.node_id
+            cmd.from_field = self.field_ref(fnode, fname, "XREPLACE source").name
+        elif indexed:
+            cmd.value = self._indexed_value(vfd, f"{vnode.type}.{vfd.name}[]")
+        else:
+            cmd.value = self.field_value(vfd, f"{vnode.type}.{vfd.name}")
+        return cmd
 
     def _need_mf(self, fd: nt.FieldDef, node: Node) -> None:
         if not fd.is_mf:
@@ -1506,9 +1655,8 @@ class _Parser:
         if self.is_word("SCENE"):
             self.next()
             self.expect_keyword("BY")
-            # MP4Box's loader reads the PROTOs the new scene declares before its root; they are
-            # a new PROTO list (the decoder starts one at a SceneReplace), numbered from 1 as a
-            # PROTO body's are
+            # the new scene's PROTO list comes between BY and its root (MP4Box's dumps:
+            # bifs-all_dec.bt); its PROTO IDs count from 1 again
             protos, self.next_proto_id = [], 0
             while self.is_word("PROTO") or self.is_word("EXTERNPROTO"):
                 protos.append(self.proto_declaration())
@@ -1616,7 +1764,9 @@ class _Parser:
                 and "\n" not in self.text[t.pos:t.end]:
             # a string glued to more text ('""http://x.mp4"', suite:
             # bifs-timeline-mediacontrol-http): MP4Box reads a descriptor value as one word
-            # in which quotes only toggle quoting, up to a blank or the end of the line
+            # in which quotes only toggle quoting, up to a blank or the end of the line (not a
+            # string over several lines: the ID pre-pass reads that one as a string, and the
+            # DEF names it holds must stay hidden alike - a mutated IOD fuzz case)
             value, end = _gpac_word(self.text, t.pos)
             self.buf.clear()
             self.pos = end

@@ -40,8 +40,6 @@ import argparse
 import gzip
 import json
 import lzma
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -60,6 +58,7 @@ from fbacodec.containers.bifsfile import write_bifs_file  # noqa: E402
 from fbacodec.scene.model import Node  # noqa: E402
 from fbacodec.models import synthetic_face  # noqa: E402
 from fbacodec.scene.stats import bifs_stats  # noqa: E402
+from benchutil import best_child  # noqa: E402  (scripts/ is on sys.path when run)
 
 TARGET_S = 2.0
 
@@ -251,62 +250,6 @@ Group { children [ Shape { geometry Box { size 1 2 3 } } ] }
 """
 
 
-#: the child of one CLI measurement: runs the command on the tiny scene first (the fixed cost:
-#: interpreter, imports, first-use set-up), then the command on the face, and prints the CPU
-#: seconds and the peak RSS growth of the second run alone
-_CHILD = r"""
-import json, sys, time
-t0 = time.process_time()
-from fbacodec.cli import main
-
-def run(args):
-    try:
-        main(args)
-    except SystemExit as e:
-        if e.code:
-            raise
-
-def peak_mb():
-    # VmHWM: this process's own peak RSS (ru_maxrss would start from the parent's at fork)
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024
-
-tiny, args = json.loads(sys.argv[1])
-if tiny:
-    run(tiny)
-t1 = time.process_time()
-m1 = peak_mb()
-if args:
-    run(args)
-t2 = time.process_time()
-m2 = peak_mb()
-print(json.dumps({"fixed_s": t1 - t0, "run_s": t2 - t1, "base_mb": m1,
-                  "peak_mb": m2 - m1}), file=sys.stderr)
-"""
-
-
-def _run_child(tiny: list[str], args: list[str]) -> dict:
-    """One child: ``tiny`` (the fixed cost), then ``args``; their CPU seconds and the peak RSS
-    growth of ``args`` over the baseline the fixed part reached, and the whole child's CPU
-    seconds from ``os.wait4`` (what an ``fbacodec`` command costs from start to exit)."""
-    cmd = [sys.executable, "-c", _CHILD, json.dumps([tiny, args])]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    err = proc.stderr.read()
-    _, status, ru = os.wait4(proc.pid, 0)
-    if os.waitstatus_to_exitcode(status):
-        raise RuntimeError(f"{' '.join(args)}: {err.decode()[-800:]}")
-    out = json.loads(err.decode().strip().splitlines()[-1])
-    out["process_s"] = ru.ru_utime + ru.ru_stime
-    return out
-
-
-def _best_child(tiny: list[str], args: list[str], repeat: int) -> dict:
-    runs = [_run_child(tiny, args) for _ in range(repeat)]
-    return {k: min(r[k] for r in runs) for k in runs[0]}
-
-
 def bench_cli(n: int, repeat: int) -> dict:
     """issue 10 item 4: the CLI on synthetic_face(n), BT -> .bifs, .bifs -> BT and scene JSON."""
     from fbacodec.scene.files import load_scene, scene_output_files
@@ -321,9 +264,9 @@ def bench_cli(n: int, repeat: int) -> dict:
                 "decode_bt": ["decode", str(tmp / "tiny.bifs"), "-o", str(tmp / "tiny_out.bt")],
                 "decode_json": ["decode", str(tmp / "tiny.bifs"), "-o",
                                 str(tmp / "tiny_out.json")]}
-        fixed = {"version": _best_child([], ["--version"], repeat)}
+        fixed = {"version": best_child([], ["--version"], repeat)}
         for key, args in tiny.items():
-            fixed[key] = _best_child([], args, repeat)
+            fixed[key] = best_child([], args, repeat)
         for name, kw, opts in variants:
             stream = synthetic_face(n, **kw)
             bt_text = write_bt(stream, config=stream.config)
@@ -335,7 +278,7 @@ def bench_cli(n: int, repeat: int) -> dict:
             for key, args in (("encode", ["encode", str(bt), "-o", str(bifs)] + opts),
                               ("decode_bt", ["decode", str(bifs), "-o", str(out_bt)]),
                               ("decode_json", ["decode", str(bifs), "-o", str(out_json)])):
-                r = _best_child(tiny[key] + (opts if key == "encode" else []), args, repeat)
+                r = best_child(tiny[key] + (opts if key == "encode" else []), args, repeat)
                 row[key + "_s"] = round(r["run_s"], 4)
                 row[key + "_rss_mb"] = round(r["peak_mb"], 1)
             # the CLI wrote what the in-process scene files API gives

@@ -4,12 +4,13 @@
 * the stream: ``../shared/realdata/fap/xface_anger.fap`` repeated to 10,800 frames (a temp dir);
 * FBA decode and encode in frames/s, in-process (``decode_fba`` / ``encode_fba``, best of
   ``--repeat``) and through the CLI (``fbacodec decode big.fba -o big.fap`` and ``fbacodec encode
-  big.fap -o big.fba``, best of ``--cli-repeat``), the CLI figure with the command's fixed cost
-  subtracted and reported apart: the same command on the file cut to one frame (interpreter,
-  imports, option parsing, output writing), run alternately with the big one so that a change in
-  the machine's load hits both; start-up split into ``python -c pass``, ``import fbacodec.cli``
-  and ``fbacodec --version``.  CLI runs keep the bytecode cache (as an installed package does),
-  with one warm-up run each;
+  big.fap -o big.fba``, best of ``--cli-repeat``), start-up excluded by construction: a child
+  process runs the same command on the file cut to one frame first (interpreter, imports, option
+  parsing, first use), then the big command, whose CPU seconds alone are the figure
+  (``scripts/benchutil.py``, shared with ``bench_bifs.py --cli``); the fixed cost is reported
+  apart (the whole one-frame command), and start-up split into ``python -c pass``,
+  ``import fbacodec.cli`` and ``fbacodec --version``.  CLI runs keep the bytecode cache (as an
+  installed package does), with one warm-up run each;
 * .fap and frames JSON read and write seconds of that stream, compiled text core vs numpy/json
   (``read_fap`` / ``write_fap`` / ``read_frames_json`` / ``write_frames_json``);
 * symbols/s of the arithmetic decoder alone: one segment of 200,000 symbols in 66 adaptive models
@@ -53,6 +54,7 @@ from fbacodec.fba import decode_fba, encode_fba  # noqa: E402
 from fbacodec.formats import read_fap  # noqa: E402
 from fbacodec.formats.fapfile import write_fap  # noqa: E402
 from fbacodec.formats.framesjson import read_frames_json, write_frames_json  # noqa: E402
+from benchutil import best_child  # noqa: E402  (scripts/ is on sys.path when run)
 
 SOURCE = ROOT.parent / "shared" / "realdata" / "fap" / "xface_anger.fap"
 FRAMES = 10800
@@ -133,18 +135,14 @@ def cli(args, pure: bool, repeat: int) -> float:
     return min(_run_cpu(cmd, env) for _ in range(repeat))
 
 
-def cli_pair(args, fixed_args, pure: bool, repeat: int) -> tuple[float, float]:
-    """Best of ``repeat`` runs each of a command and of its fixed-cost twin (the same command on
-    a one-frame file), run alternately so that a change in the machine's load hits both."""
+def cli_after_twin(args, fixed_args, pure: bool, repeat: int) -> tuple[float, float]:
+    """CPU seconds of ``fbacodec ARGS`` run in a child right after its fixed-cost twin (the same
+    command on a one-frame file) ran there, and of the whole twin command, best of ``repeat``."""
     env = _env(pure)
-    cmds = [[sys.executable, "-m", "fbacodec"] + a for a in (args, fixed_args)]
-    for c in cmds:
-        _run_cpu(c, env)
-    best_ = [float("inf"), float("inf")]
-    for _ in range(repeat):
-        for k, c in enumerate(cmds):
-            best_[k] = min(best_[k], _run_cpu(c, env))
-    return best_[0], best_[1]
+    cli(fixed_args, pure, 1)                      # writes the bytecode cache
+    inner = best_child(fixed_args, args, repeat, env)["run_s"]
+    whole = best_child([], fixed_args, repeat, env)["process_s"]
+    return inner, whole
 
 
 def python_cpu(code: str, pure: bool, repeat: int) -> float:
@@ -237,14 +235,12 @@ def run(repeat: int, cli_repeat: int, with_bifs: bool) -> dict:
             r["startup_import_s"] = python_cpu("import fbacodec.cli", pure, cli_repeat)
             r["startup_s"] = cli(["--version"], pure, cli_repeat)
             k = cli_repeat if not pure else max(1, cli_repeat // 3)
-            whole, r["startup_decode_s"] = cli_pair(
+            r["cli_decode_s"], r["startup_decode_s"] = cli_after_twin(
                 ["decode", str(fba), "-o", str(tmp / "out.fap")],
                 ["decode", str(tmp / "one.fba"), "-o", str(tmp / "one_out.fap")], pure, k)
-            r["cli_decode_s"] = whole - r["startup_decode_s"]
-            whole, r["startup_encode_s"] = cli_pair(
+            r["cli_encode_s"], r["startup_encode_s"] = cli_after_twin(
                 ["encode", str(fap), "-o", str(tmp / "out.fba")],
                 ["encode", str(tmp / "one.fap"), "-o", str(tmp / "one_out.fba")], pure, k)
-            r["cli_encode_s"] = whole - r["startup_encode_s"]
             r["decode_fps"] = FRAMES / r["decode_s"]
             r["encode_fps"] = FRAMES / r["encode_s"]
             r["cli_decode_fps"] = FRAMES / r["cli_decode_s"]

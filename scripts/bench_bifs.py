@@ -321,9 +321,14 @@ def format_cli(res: dict) -> str:
         ok = all(v < t[key] for k, v in got.items() if k != "predictive")
         lines.append(f"target {label} < {t[key]} s (unquantised, quantised): "
                      f"{'met' if ok else 'NOT met'}")
-    worst = max(r[k] for r in res["rows"] for k in r if k.endswith("_rss_mb"))
-    lines.append(f"target peak memory <= {res['rss_target_mb']:.0f} MB above the baseline: "
+    # the memory target goes with its two commands; scene JSON out is reported beside it
+    worst = max(r[k] for r in res["rows"] for k in ("encode_rss_mb", "decode_bt_rss_mb"))
+    lines.append(f"target peak memory <= {res['rss_target_mb']:.0f} MB above the baseline "
+                 f"(BT -> .bifs, .bifs -> BT): "
                  f"{'met' if worst <= res['rss_target_mb'] else 'NOT met'} ({worst:.0f} MB)")
+    worst_json = max(r["decode_json_rss_mb"] for r in res["rows"])
+    lines.append(f"(.bifs -> scene JSON: at most {worst_json:.0f} MB above the baseline; the "
+                 f"JSON text is built whole before it is written)")
     return "\n".join(lines) + "\n"
 
 

@@ -34,30 +34,29 @@ def compiled_available() -> bool:
     return _load("fbacodec.fba._fbacore") is not None
 
 
-def fba_core():
-    """The ``fbacodec.fba._fbacore`` extension, or None on the pure path."""
+def _core(name: str):
+    """Extension ``name`` (loaded once), or None on the pure path or when it is not built."""
     if _forced:
         return None
-    m = _modules.get("fbacodec.fba._fbacore", False)
-    return _load("fbacodec.fba._fbacore") if m is False else m
+    m = _modules.get(name, False)
+    return _load(name) if m is False else m
+
+
+def fba_core():
+    """The ``fbacodec.fba._fbacore`` extension, or None on the pure path."""
+    return _core("fbacodec.fba._fbacore")
 
 
 def pmf_core():
     """The ``fbacodec.bifs._pmfcore`` extension (BIFS predictive MF fields), or None on the
     pure path."""
-    if _forced:
-        return None
-    m = _modules.get("fbacodec.bifs._pmfcore", False)
-    return _load("fbacodec.bifs._pmfcore") if m is False else m
+    return _core("fbacodec.bifs._pmfcore")
 
 
 def text_core():
     """The ``fbacodec._textcore`` extension (the .fap/.bap text passes), or None on the
     pure path."""
-    if _forced:
-        return None
-    m = _modules.get("fbacodec._textcore", False)
-    return _load("fbacodec._textcore") if m is False else m
+    return _core("fbacodec._textcore")
 
 
 def implementation() -> str:

@@ -325,13 +325,10 @@ class BifsDecoder:
                 else:
                     cmd.index = self._pos_type(r, 16)
             if f.type == "MFNode" and r.read_bit("XReplace hasChildField"):
-                # the child's field table is needed: GPAC's own decode takes the child at a
-                # static index, and the last child for a dynamic index or none
-                children = target.fields.get(f.name)
-                children = children if isinstance(children, list) else []
-                k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
-                child = children[k] if -len(children) <= k < len(children) else None
-                if not isinstance(child, Node):
+                # the child's field table is needed (XReplace.child: GPAC's rule)
+                child = cmd.child(target)
+                if child is None:
+                    k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
                     raise r.error(f"XReplace: {target.type}.{f.name} has no child "
                                   f"{'at ' + str(k) if k >= 0 else '(it is empty)'}, its field "
                                   f"cannot be resolved", pos=pos)

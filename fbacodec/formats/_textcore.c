@@ -390,6 +390,16 @@ static inline void jws(jcur *c)
         c->p++;
 }
 
+/* after a member or an element: 1 at ',' (another follows), 0 at ``close`` (the object or
+   array ends), -1 at anything else; the separator is consumed */
+static inline int jnext(jcur *c, char close)
+{
+    jws(c);
+    if (c->p < c->e && (*c->p == ',' || *c->p == close))
+        return *c->p++ == ',';
+    return -1;
+}
+
 /* a JSON string without escapes (or control characters): its characters */
 static int jstr(jcur *c, const char **s, Py_ssize_t *n)
 {
@@ -636,16 +646,10 @@ static PyObject *parse_frames(PyObject *mod, PyObject *args)
                             if (vec_push(&rows, &row) || vec_push(&cols, &c16) ||
                                 vec_push(&vals, &v))
                                 goto nomem;
-                            jws(&c);
-                            if (c.p < c.e && *c.p == ',') {
-                                c.p++;
-                                continue;
-                            }
-                            if (c.p < c.e && *c.p == '}') {
-                                c.p++;
-                                break;
-                            }
-                            goto refuse;
+                            int more = jnext(&c, '}');
+                            if (more < 0) goto refuse;
+                            if (more) continue;
+                            break;
                         }
                     }
                 } else {
@@ -656,16 +660,10 @@ static PyObject *parse_frames(PyObject *mod, PyObject *args)
                     svals[w].item = 8 * (size_t)nfields[w];
                     if (vec_push(&svals[w], sv)) goto nomem;
                 }
-                jws(&c);
-                if (c.p < c.e && *c.p == ',') {
-                    c.p++;
-                    continue;
-                }
-                if (c.p < c.e && *c.p == '}') {
-                    c.p++;
-                    break;
-                }
-                goto refuse;
+                int more = jnext(&c, '}');
+                if (more < 0) goto refuse;
+                if (more) continue;
+                break;
             }
         }
         if (!have[0]) fn = prev < 0 ? 0 : prev + 1;
@@ -675,16 +673,10 @@ static PyObject *parse_frames(PyObject *mod, PyObject *args)
         if (vec_push(&numbers, &fn)) goto nomem;
         count++;
         if (count > max_frames) goto refuse;
-        jws(&c);
-        if (c.p < c.e && *c.p == ',') {
-            c.p++;
-            continue;
-        }
-        if (c.p < c.e && *c.p == ']') {
-            c.p++;
-            break;
-        }
-        goto refuse;
+        int more = jnext(&c, ']');
+        if (more < 0) goto refuse;
+        if (more) continue;
+        break;
     }
 finish:
     res = Py_BuildValue("(nnNNNNNNNN)",

@@ -1616,13 +1616,9 @@ class _Parser:
                 cmd.index = self.index()
         vnode, vfd = node, fd
         if fd.type == "MFNode" and self.is_punct("."):
-            # a field of the child at that index: its type comes from the child at a static
-            # index, else from the last child (as GPAC's decoder resolves it)
-            children = node.fields.get(fd.name)
-            children = children if isinstance(children, list) else []
-            k = cmd.index if cmd.index is not None and cmd.index >= 0 else -1
-            child = children[k] if -len(children) <= k < len(children) else None
-            if not isinstance(child, Node):
+            # a field of the child at that index (XReplace.child: as GPAC's decoder resolves it)
+            child = cmd.child(node)
+            if child is None:
                 raise self.error(f"XREPLACE {name}.{fd.name}: no child node there, its field "
                                  f"cannot be resolved")
             vfd = self.field_ref(child, f"{name}.{fd.name}[...]", "XREPLACE")

@@ -240,6 +240,16 @@ class XReplace:
     from_node: int | None = None
     from_field: str | None = None
 
+    def child(self, target: "Node") -> "Node | None":
+        """The child of ``target``'s MFNode field whose field ``child_field`` names: the child
+        at a static index, else the last child (a dynamic index or none), as GPAC's decoder
+        resolves its field table; None when there is no node there."""
+        children = target.fields.get(self.field)
+        children = children if isinstance(children, list) else []
+        k = self.index if self.index is not None and self.index >= 0 else -1
+        child = children[k] if -len(children) <= k < len(children) else None
+        return child if isinstance(child, Node) else None
+
 
 @dataclass(eq=False)
 class ProtoInsert:

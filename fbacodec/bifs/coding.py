@@ -253,6 +253,24 @@ class CodingState:
         qp = self.active_qp
         return qp is not None and bool(qp.fields.get("useEfficientCoding", False))
 
+    def _block_layout(self, f: FieldDef):
+        """Whether the values of MF field ``f`` have one fixed width, so that the encoder and
+        the decoder code the whole field as one block (their ``_mf_block``): ``(ncomp, quant
+        info or None)``, or None for the per-value path (normals and rotations, efficient
+        floats, strings and the rest, a quantiser that does not fit the field's type)."""
+        sftype = f.sftype
+        qi = self._quant_info(f, sftype)
+        if qi is None:
+            if sftype == "SFInt32":
+                return 1, None
+            if sftype in RAW_FLOAT_COMPS and not self._efficient():
+                return RAW_FLOAT_COMPS[sftype], None
+            return None
+        cat, nbits = qi[0], qi[1]
+        if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
+            return None
+        return NCOMP[sftype], qi
+
     # -- stats ---------------------------------------------------------------------------------
     def _push(self, kind, key, pos):
         if self._acc is not None:

@@ -740,24 +740,14 @@ class BifsDecoder:
         invalid QP): the per-value path reads it and reports any error."""
         s = self.s
         sftype = f.sftype
-        qi = s._quant_info(f, sftype)
+        layout = s._block_layout(f)
+        if layout is None:
+            return None
+        ncomp, qi = layout
         if qi is None:
-            if sftype == "SFInt32":
-                ncomp = 1
-            elif sftype == "SFFloat":
-                ncomp = 1
-            elif sftype in RAW_FLOAT_COMPS:
-                ncomp = RAW_FLOAT_COMPS[sftype]
-            else:
-                return None
-            if s._efficient() and sftype != "SFInt32":
-                return None
             nbits = 32
         else:
             cat, nbits, bmin, bmax, offset = qi
-            if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
-                return None
-            ncomp = NCOMP[sftype]
         total = count * ncomp * nbits
         if total > r.end - r.pos:
             return None

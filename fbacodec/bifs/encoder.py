@@ -876,19 +876,12 @@ class BifsEncoder:
         range, an invalid QP): the per-value path codes it and reports any error."""
         s = self.s
         sftype = f.sftype
-        qi = s._quant_info(f, sftype)
-        if qi is None:
-            if sftype == "SFInt32":
-                ncomp = 1
-            elif sftype in RAW_FLOAT_COMPS and not s._efficient():
-                ncomp = RAW_FLOAT_COMPS[sftype]
-            else:
-                return False
-        else:
+        layout = s._block_layout(f)
+        if layout is None:
+            return False
+        ncomp, qi = layout
+        if qi is not None:
             cat, nbits, bmin, bmax, offset = qi
-            if cat in (9, 10) or _check_quant_type(cat, sftype) or not 1 <= nbits <= 32:
-                return False
-            ncomp = NCOMP[sftype]
         is_int = sftype == "SFInt32"
         try:
             a = np.asarray(values) if is_int else np.asarray(values, dtype=np.float64)

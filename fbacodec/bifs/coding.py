@@ -174,6 +174,11 @@ def _is_local(qp: Node) -> bool:
 # --------------------------------------------------------------------------------------------
 # state shared by encoder and decoder
 
+def proto_index_bits(proto) -> int:
+    """Width of an interface field index inside a PROTO body (IS bindings, §3.4 proto mode)."""
+    return bitsize(len(proto.fields) - 1) if proto.fields else 0
+
+
 class CodingState:
     """What a BIFS decoder and encoder keep while coding a stream (bifs.md §3-4): the config,
     the DEF'd nodes by node ID, useNames, the global and the active QuantizationParameter, the

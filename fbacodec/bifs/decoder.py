@@ -13,7 +13,7 @@ from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, MAX_VERSION, MAX_ZERO_WIDTH_ELEMENTS, NCOMP,
                      RAW_FLOAT_COMPS, _GUARD_ZEROS, _QP14_HELP, BifsStats, _check_quant_type,
                      _in_ndt, _is_local, CodingState, EVENT_TYPES, field_type_name,
-                     node_def_of, proto_node_def, script_node_def)
+                     node_def_of, proto_node_def, proto_index_bits, script_node_def)
 from .script import SCRIPT_EVENTS, ScriptTextReader, empty_default_text
 from .nodetables import parse_default as nt_parse_default
 from .nodetables import FieldDef, NodeDef, is_known_node, ndt_table, node_def, node_from_code
@@ -22,7 +22,6 @@ from ..scene.model import (AccessUnit, BifsConfig, FieldReplace, GlobalQuantizer
                     MultipleReplace, Node, NodeDelete, NodeDeleteEx, NodeInsert, NodeReplace,
                     ODUrl, Route, RouteDelete, RouteInsert, RouteReplace, SceneReplace, SFImage,
                     IS, Proto, ProtoDelete, ProtoDeleteAll, ProtoField, ProtoInsert, XReplace)
-from ..bits import bitsize
 
 __all__ = ["BifsDecoder"]
 
@@ -87,13 +86,8 @@ class BifsDecoder:
         """nbBits u(5), length u(nbBits), length bytes holding a command frame.  The bytes are
         decoded when the access unit is complete (GPAC's memory decoder does the same), so a
         buffer may name nodes and routes DEF'd after it in the AU ("non-linear parsing")."""
-        pos = r.pos
-        nb = r.read(5, "SFCommandBuffer length bits")
-        n = r.read(nb, "SFCommandBuffer length")
-        if 8 * n > r.remaining():
-            raise r.error(f"SFCommandBuffer of {n} bytes, {r.remaining()} bits left", pos=pos,
-                          expected=f"<= {r.remaining() // 8} bytes", found=n)
-        data = r.read_bytes(n, "SFCommandBuffer")
+        data = _counted_bytes(r, "SFCommandBuffer")
+        n = len(data)
         commands: list = []
         if n:
             # decoded later with the DEF names in scope here (a PROTO body has its own)
@@ -589,7 +583,7 @@ class BifsDecoder:
                               values: dict) -> dict:
         """§3.4 proto mode: fields by ALL index, each possibly IS-bound to an interface field."""
         proto = self._proto_stack[-1]
-        pbits = bitsize(len(proto.fields) - 1) if proto.fields else 0
+        pbits = proto_index_bits(proto)
 
         def interface(pos):
             k = r.read(pbits, "IS interface field")
@@ -931,8 +925,7 @@ class BifsDecoder:
             names.append(name)
             if self._proto_stack and r.read_bit("isIS"):
                 proto = self._proto_stack[-1]
-                k = r.read(bitsize(len(proto.fields) - 1) if proto.fields else 0,
-                           "IS interface field")
+                k = r.read(proto_index_bits(proto), "IS interface field")
                 if k >= len(proto.fields):
                     raise r.error(f"IS of interface field {k}; PROTO {proto.name} has "
                                   f"{len(proto.fields)}", pos=pos)
@@ -956,13 +949,7 @@ class BifsDecoder:
         return ScriptTextReader(r, self._name, names).functions()
 
     def _string(self, r: BitReader) -> str:
-        pos = r.pos
-        nb = r.read(5, "SFString length bits")
-        n = r.read(nb, "SFString length")
-        if 8 * n > r.remaining():
-            raise r.error(f"SFString of {n} bytes, {r.remaining()} bits left", pos=pos,
-                          expected=f"<= {r.remaining() // 8} bytes", found=n)
-        return _decode_text(r.read_bytes(n, "SFString"))
+        return _decode_text(_counted_bytes(r, "SFString"))
 
 
 def _decode_text(b: bytes) -> str:
@@ -972,3 +959,14 @@ def _decode_text(b: bytes) -> str:
         return bytes(b).decode("latin-1")
 
 
+def _counted_bytes(r: BitReader, what: str) -> bytes:
+    """SFString and SFCommandBuffer bytes: nbBits u(5), length u(nbBits), the bytes; a length
+    beyond what is left of the AU is refused before anything is read (the encoder's
+    ``_counted_bytes`` is the other side)."""
+    pos = r.pos
+    nb = r.read(5, f"{what} length bits")
+    n = r.read(nb, f"{what} length")
+    if 8 * n > r.remaining():
+        raise r.error(f"{what} of {n} bytes, {r.remaining()} bits left", pos=pos,
+                      expected=f"<= {r.remaining() // 8} bytes", found=n)
+    return r.read_bytes(n, what)

@@ -11,7 +11,7 @@ from . import quant as Q
 from .coding import (COORD_NODES, DEFAULT_MAX_DEPTH, NCOMP, RAW_FLOAT_COMPS, _NORMAL_HELP,
                      _QP14_HELP, BifsStats, _check_quant_type, _in_ndt, _is_default, _is_local,
                      _ndt_versions, CodingState, EVENT_TYPES, node_def_of, proto_node_def,
-                     script_node_def)
+                     script_node_def, proto_index_bits)
 from .config import _command_nodes
 from .script import SCRIPT_EVENTS
 from .script_enc import ScriptTextWriter, script_body
@@ -507,7 +507,7 @@ class BifsEncoder:
     def _node_fields_in_proto(self, w: BitWriter, node: Node, nd: NodeDef, depth: int):
         """§3.4 proto mode: ALL-indexed fields, IS bindings as interface field indices."""
         proto = self._proto_stack[-1]
-        pbits = bitsize(len(proto.fields) - 1) if proto.fields else 0
+        pbits = proto_index_bits(proto)
         names = [pf.name for pf in proto.fields]
         todo = []
         for f in nd.fields:
@@ -688,7 +688,7 @@ class BifsEncoder:
             if proto is not None:
                 w.write(int(isinstance(v, IS)), 1)
                 if isinstance(v, IS):
-                    w.write(self._is_index(proto, node, f.name, v), _proto_bits(proto))
+                    w.write(self._is_index(proto, node, f.name, v), proto_index_bits(proto))
                     continue
             elif isinstance(v, IS):
                 raise EncodeError(f"{_script_name(node)}.{f.name} IS {v.field} outside a PROTO")
@@ -739,7 +739,7 @@ class BifsEncoder:
             if proto is not None:
                 w.write(int(isinstance(v, IS)), 1)
                 if isinstance(v, IS):
-                    w.write(self._is_index(proto, node, pf.name, v), _proto_bits(proto))
+                    w.write(self._is_index(proto, node, pf.name, v), proto_index_bits(proto))
                     continue
             elif isinstance(v, IS):
                 raise EncodeError(f"{where}.{pf.name} IS {v.field} outside a PROTO")
@@ -980,11 +980,7 @@ class BifsEncoder:
         finally:
             self._buffer_depth -= 1
             s.active_qp, s._acc, self._last_list_pos = saved
-        data = sub.getvalue()
-        nb = bitsize(len(data))
-        w.write(nb, 5)
-        w.write(len(data), nb)
-        w.write_bytes(data)
+        _counted_bytes(w, sub.getvalue())
 
     def _sf(self, w: BitWriter, node: Node, f: FieldDef, sftype: str, value, depth: int):
         if sftype == "SFNode":
@@ -1113,13 +1109,7 @@ class BifsEncoder:
     def _string(self, w: BitWriter, v):
         if not isinstance(v, str):
             raise EncodeError(f"string expected, got {v!r}")
-        b = v.encode("utf-8")
-        nb = bitsize(len(b))
-        if nb > 31:
-            raise EncodeError("string too long")
-        w.write(nb, 5)
-        w.write(len(b), nb)
-        w.write_bytes(b)
+        _counted_bytes(w, v.encode("utf-8"), "string")
 
 
 def _script_name(node: Node) -> str:
@@ -1130,3 +1120,14 @@ def _script_name(node: Node) -> str:
 
 def _proto_bits(proto: Proto) -> int:
     return bitsize(len(proto.fields) - 1) if proto.fields else 0
+
+
+def _counted_bytes(w: BitWriter, data: bytes, what: str = "SFCommandBuffer") -> None:
+    """SFString and SFCommandBuffer bytes: nbBits u(5), length u(nbBits), the bytes (the
+    decoder's ``_counted_bytes`` is the other side)."""
+    nb = bitsize(len(data))
+    if nb > 31:
+        raise EncodeError(f"{what} too long ({len(data)} bytes)")
+    w.write(nb, 5)
+    w.write(len(data), nb)
+    w.write_bytes(data)

@@ -316,19 +316,8 @@ def parse_iod(data: bytes, base: int = 0) -> InitialObjectDescriptor:
         (iod.od_profile, iod.scene_profile, iod.audio_profile, iod.visual_profile,
          iod.graphics_profile) = data[q:q + 5]
         q += 5
-    extra = bytearray()
-    while q < e:
-        t, ds, de = read_descriptor(data, q, e, base)
-        if t == ES_ID_INC:
-            if de - ds != 4:
-                raise _err(f"ES_ID_Inc of {de - ds} bytes, 4 expected", base + q)
-            iod.es_id_incs.append(int.from_bytes(data[ds:de], "big"))
-        elif t == ES_DESCRIPTOR:
-            iod.es_descriptors.append(_es_descriptor(data, ds, de, base))
-        else:
-            extra += data[q:de]
-        q = de
-    iod.extra = bytes(extra)
+    iod.extra = _od_contents(data, q, e, base, (ES_ID_INC, 4, "ES_ID_Inc"), iod.es_id_incs,
+                             iod.es_descriptors)
     return iod
 
 
@@ -340,20 +329,30 @@ def _object_descriptor(data: bytes, tag: int, s: int, e: int, base: int) -> Obje
     q = s + 2
     if head & 0x20:
         od.url, q = _url(data, q, e, base, "ObjectDescriptor")
+    od.extra = _od_contents(data, q, e, base, (ES_ID_REF, 2, "ES_ID_Ref"), od.es_id_refs,
+                            od.es_descriptors)
+    return od
+
+
+def _od_contents(data: bytes, q: int, e: int, base: int, es_ref: tuple[int, int, str],
+                 es_ids: list, es_descriptors: list) -> bytes:
+    """The descriptors inside an (initial) object descriptor: the ES references of kind
+    ``es_ref`` (tag, size, name: ES_ID_Inc in an IOD, ES_ID_Ref in an OD) into ``es_ids``,
+    ES_Descriptors into ``es_descriptors``; every other descriptor is kept as bytes (returned)."""
+    tag, size, name = es_ref
     extra = bytearray()
     while q < e:
         t, ds, de = read_descriptor(data, q, e, base)
-        if t == ES_ID_REF:
-            if de - ds != 2:
-                raise _err(f"ES_ID_Ref of {de - ds} bytes, 2 expected", base + q)
-            od.es_id_refs.append(int.from_bytes(data[ds:de], "big"))
+        if t == tag:
+            if de - ds != size:
+                raise _err(f"{name} of {de - ds} bytes, {size} expected", base + q)
+            es_ids.append(int.from_bytes(data[ds:de], "big"))
         elif t == ES_DESCRIPTOR:
-            od.es_descriptors.append(_es_descriptor(data, ds, de, base))
+            es_descriptors.append(_es_descriptor(data, ds, de, base))
         else:
             extra += data[q:de]
         q = de
-    od.extra = bytes(extra)
-    return od
+    return bytes(extra)
 
 
 def parse_od_commands(data: bytes, base: int = 0) -> list[ODCommand]:

@@ -29,7 +29,7 @@ from ..containers.stream import EncodedStream
 from ..entropy.sac import SacDecoder
 from ..errors import BitstreamError, EndOfStreamError, FbaCodecError, FormatWarning
 from ..fba.parts import (BAP_GROUPS, FAP_GROUPS, PartState, decode_body_part,
-                         decode_face_part, read_part_intra_header)
+                         decode_face_part, hold_missing, read_part_intra_header)
 from ..fba.syntax import BAP_LAYOUT, FAP_LAYOUT, decode_frame_rate
 from ..tables import NUM_BAPS, NUM_FAPS
 from .frame import AnimConfig, parse_anim_config, read_frame_header
@@ -208,12 +208,7 @@ def _track(kind: str, rows: list, repeats: list[int], fps: float):
     face = kind == "face"
     empty = (([False] * NUM_FAPS, [0] * NUM_FAPS, [0] * 4, [0] * 6) if face
              else ([False] * NUM_BAPS, [0] * NUM_BAPS))
-    held = []
-    last = empty
-    for x in rows:
-        if x is not None:
-            last = x
-        held.append(last)
+    held = hold_missing(rows, empty)
     rep = np.asarray(repeats, dtype=np.int64)
     frames = np.arange(int(rep.sum()), dtype=np.int64)
     mask = np.repeat(np.array([x[0] for x in held], dtype=bool), rep, axis=0)

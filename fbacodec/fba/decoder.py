@@ -32,7 +32,7 @@ from ..errors import EndOfStreamError, FbaCodecError, FormatWarning
 from ..tables import NUM_BAPS, NUM_FAPS
 from . import quant as Qm
 from .parts import (BAP_GROUPS, FAP_GROUPS, PartState, charge_groups, decode_body_part,
-                    decode_face_part, read_part_intra_header)
+                    decode_face_part, hold_missing, read_part_intra_header)
 from .syntax import (BAP_LAYOUT, END_CODE, FAP_LAYOUT, FBA_OBJECT_PLANE_START_CODE,
                      FBA_OBJECT_START_CODE, LEGACY_OBJECT_START_CODE, LEGACY_PLANE_START_CODE,
                      read_plane_header, decode_frame_rate)
@@ -394,31 +394,20 @@ def _animation_from_core(res, rec, fr) -> Animation:
 
 # -- output ----------------------------------------------------------------------------------
 
-def _hold_missing(rows, empty):
-    """Planes without this part (fba_paramset_mask changed) hold the part's last frame."""
-    out = []
-    last = empty
-    for x in rows:
-        if x is not None:
-            last = x
-        out.append(last)
-    return out
-
-
 def _build_animation(face_rows, body_rows, repeats, fr) -> Animation:
     rep = np.asarray(repeats, dtype=np.int64)
     nout = int(rep.sum())
     frames = np.arange(nout, dtype=np.int64)
     face = body = None
     if any(x is not None for x in face_rows):
-        rows = _hold_missing(face_rows, ([False] * NUM_FAPS, [0] * NUM_FAPS, [0] * 4, [0] * 6))
+        rows = hold_missing(face_rows, ([False] * NUM_FAPS, [0] * NUM_FAPS, [0] * 4, [0] * 6))
         mask = np.repeat(np.array([x[0] for x in rows], dtype=bool), rep, axis=0)
         vals = np.repeat(np.array([x[1] for x in rows], dtype=np.int64), rep, axis=0)
         vis = np.repeat(np.array([x[2] for x in rows], dtype=np.int64), rep, axis=0)
         exp = np.repeat(np.array([x[3] for x in rows], dtype=np.int64), rep, axis=0)
         face = FapTrack(fr, frames.copy(), mask, vals, vis, exp)
     if any(x is not None for x in body_rows):
-        rows = _hold_missing(body_rows, ([False] * NUM_BAPS, [0] * NUM_BAPS))
+        rows = hold_missing(body_rows, ([False] * NUM_BAPS, [0] * NUM_BAPS))
         mask = np.repeat(np.array([x[0] for x in rows], dtype=bool), rep, axis=0)
         vals = np.repeat(np.array([x[1] for x in rows], dtype=np.int64), rep, axis=0)
         body = BapTrack(fr, frames.copy(), mask, vals)

@@ -353,3 +353,16 @@ def encode_part_data(w, enc, layout, act, q: int, row, prev_row, ranges, models:
                 record.append(((name, i, serial), m.n, s, False))
             encode(s, m)
     enc.flush()
+
+
+def hold_missing(rows, empty):
+    """Per-frame part rows (None where a frame does not carry this part: fba_paramset_mask
+    changed) with the part's last frame held, ``empty`` before the first; the FBA stream and
+    BIFS-Anim decoders both output planes this way."""
+    out = []
+    last = empty
+    for x in rows:
+        if x is not None:
+            last = x
+        out.append(last)
+    return out
